@@ -1,0 +1,145 @@
+//! Rotated fusion on the CPU: the reference the GPU kernel is diffed against.
+//!
+//! For every global cell whose centre lies within R of a stop's position, the
+//! centre is turned into the robot frame at that stop's pose and the network is
+//! evaluated there — exact at any resolution, no resampling. Parts of a disc
+//! outside the map are clipped.
+
+use crate::constants::{ISM_HIDDEN, N_SENSORS};
+use crate::fusion::global_map::GlobalMap;
+use crate::fusion::rule::FusionRule;
+use crate::ism::network::Network;
+
+/// One stop to fuse: pose (x mm, y mm, θ rad CCW from +x) and averaged readings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapStop {
+    pub x_mm: f32,
+    pub y_mm: f32,
+    pub theta_rad: f32,
+    pub sensors: [f32; N_SENSORS],
+}
+
+/// Which prior each update subtracts (DESIGN §7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PriorMode {
+    /// Subtract J(p0) with p0 from the model file: an output equal to the prior changes nothing.
+    Model,
+    /// The paper's plain rule: add J(p_i) as is (prior ½).
+    None,
+}
+
+/// Everything the per-cell update needs, resolved once per map.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionParams {
+    pub rule: FusionRule,
+    /// J(clamp(p0)) subtracted from each update (0 for `PriorMode::None`).
+    pub j_prior: f32,
+    /// Input clamp ε: outputs are clamped to [ε, 1 − ε].
+    pub eps: f32,
+    /// Optional belief clamp as J-sum bounds [J(min), J(max)].
+    pub clamp_sum: Option<(f32, f32)>,
+    /// Local-map radius R, mm.
+    pub radius_mm: f32,
+}
+
+impl FusionParams {
+    /// Resolves the options: `prior_p0` is the model's prior; `clamp_belief` in probabilities.
+    pub fn new(
+        rule: FusionRule,
+        prior: PriorMode,
+        prior_p0: f32,
+        eps: f32,
+        clamp_belief: Option<(f32, f32)>,
+        radius_mm: f32,
+    ) -> Self {
+        let j_prior = match prior {
+            PriorMode::Model => rule.j(prior_p0.clamp(eps, 1.0 - eps)),
+            PriorMode::None => 0.0,
+        };
+        FusionParams {
+            rule,
+            j_prior,
+            eps,
+            clamp_sum: clamp_belief.map(|(lo, hi)| (rule.j(lo), rule.j(hi))),
+            radius_mm,
+        }
+    }
+
+    /// The update of one cell's J-sum `s` by a network output `p`.
+    #[inline]
+    pub fn update(&self, s: f32, p: f32) -> f32 {
+        let p = p.clamp(self.eps, 1.0 - self.eps);
+        let mut s = s + (self.rule.j(p) - self.j_prior);
+        if let Some((lo, hi)) = self.clamp_sum {
+            s = s.clamp(lo, hi);
+        }
+        s
+    }
+}
+
+/// Robot-frame offset of a world point from a stop, in the shader's f32 order:
+/// d = centre − position; local = (c·dx + s·dy, −s·dx + c·dy).
+#[inline]
+pub fn to_robot_frame(dx: f32, dy: f32, cos_t: f32, sin_t: f32) -> (f32, f32) {
+    (cos_t * dx + sin_t * dy, -sin_t * dx + cos_t * dy)
+}
+
+/// Fuses one stop into the map.
+pub fn fuse_stop(map: &mut GlobalMap, net: &Network, params: &FusionParams, stop: &MapStop) {
+    let pre: [f32; ISM_HIDDEN] = net.stop_pre(&stop.sensors);
+    let r = params.radius_mm;
+    let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+    let Some((c0, c1)) = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols) else {
+        return;
+    };
+    let Some((r0, r1)) = map.axis_range(stop.y_mm, r, map.origin_mm[1], map.rows) else {
+        return;
+    };
+    for row in r0..=r1 {
+        for col in c0..=c1 {
+            let c = map.cell_center(col, row);
+            let dx = c[0] - stop.x_mm;
+            let dy = c[1] - stop.y_mm;
+            if dx * dx + dy * dy > r * r {
+                continue;
+            }
+            let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
+            let p = net.eval_cell(&pre, lx, ly, r);
+            let i = row * map.cols + col;
+            map.sum[i] = params.update(map.sum[i], p);
+        }
+    }
+}
+
+/// Fuses stops in order.
+pub fn fuse_stops(map: &mut GlobalMap, net: &Network, params: &FusionParams, stops: &[MapStop]) {
+    for s in stops {
+        fuse_stop(map, net, params, s);
+    }
+}
+
+/// Marks the cells some stop's disc touched (the "observed" cells of DESIGN §8),
+/// with the same disc test as [`fuse_stop`].
+pub fn observed_mask(map: &GlobalMap, radius_mm: f32, stops: &[MapStop]) -> Vec<bool> {
+    let mut seen = vec![false; map.cols * map.rows];
+    let r = radius_mm;
+    for stop in stops {
+        let Some((c0, c1)) = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols) else {
+            continue;
+        };
+        let Some((r0, r1)) = map.axis_range(stop.y_mm, r, map.origin_mm[1], map.rows) else {
+            continue;
+        };
+        for row in r0..=r1 {
+            for col in c0..=c1 {
+                let c = map.cell_center(col, row);
+                let dx = c[0] - stop.x_mm;
+                let dy = c[1] - stop.y_mm;
+                if dx * dx + dy * dy <= r * r {
+                    seen[row * map.cols + col] = true;
+                }
+            }
+        }
+    }
+    seen
+}

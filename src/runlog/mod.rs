@@ -1,0 +1,1 @@
+//! Run logs in JSON Lines (DESIGN §9).

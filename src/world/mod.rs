@@ -1,0 +1,1 @@
+//! Worlds: TOML description, geometry (ray casting, point-in-obstacle) and ground-truth rasters.
