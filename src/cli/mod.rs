@@ -2,6 +2,11 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod compare;
+pub mod ir_table;
+pub mod umbmark;
+// pub mod simulate; pub mod world_png; (wait for odometry/output APIs)
+
 /// Occupancy-grid mapping for Khepera-class robots from 8 IR proximity sensors.
 #[derive(Debug, Parser)]
 #[command(name = "gridfuse", version, about)]
@@ -12,12 +17,21 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The simulator's Table I: one sensor facing a flat wall at each distance (CSV).
+    IrTable(ir_table::Args),
+    /// Maps side by side with a table of their metrics (PNG figure + Markdown on stdout).
+    Compare(compare::Args),
+    /// UMBmark on simulated wheels: estimate E_d, E_b; E_max,syst before/after.
+    Umbmark(umbmark::Args),
 }
 
 /// Runs the command line; returns the process exit code.
 pub fn main() -> i32 {
     let cli = Cli::parse();
     let result: crate::Result<()> = match cli.command {
+        Command::IrTable(a) => ir_table::run(a),
+        Command::Compare(a) => compare::run(a),
+        Command::Umbmark(a) => umbmark::run(a),
     };
     match result {
         Ok(()) => 0,

@@ -2,6 +2,7 @@
 
 pub mod cpu_mapper;
 pub mod global_map;
+pub mod metrics;
 pub mod rule;
 
 pub use cpu_mapper::{FusionParams, MapStop, PriorMode};

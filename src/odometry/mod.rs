@@ -1,2 +1,23 @@
 //! Odometry: the wheel model (paper (1)–(3)), UMBmark calibration ((4)–(6)) and
 //! periodic pose correction (paper §IV, §VI).
+//!
+//! - [`wheel_model`]: (1)–(3) in our convention and literally, corrected by a
+//!   [`Calibration`].
+//! - [`pose_estimate`]: the sample-model pose [`Odometry`] and its quality [`Travel`].
+//! - [`calibration`]: E_d, E_b and the `gridfuse-calib/1` file.
+//! - [`umbmark`]: the bidirectional square-path experiment.
+//! - [`recalibration`]: the periodic manual pose correction of §VI.
+//!
+//! The true motion the odometry tries to follow is [`crate::robot::wheels`].
+
+pub mod calibration;
+pub mod pose_estimate;
+pub mod recalibration;
+pub mod umbmark;
+pub mod wheel_model;
+
+pub use calibration::{Calibration, CalibrationFile, CALIBRATION_FORMAT};
+pub use pose_estimate::{Odometry, Travel};
+pub use recalibration::{PoseCorrection, RecalibrationPolicy, DEFAULT_RECALIBRATE_MM};
+pub use umbmark::{umbmark, Direction, Experiment, UmbmarkConfig, UmbmarkReport};
+pub use wheel_model::{odometry_step, paper_wheel_model, PaperPose};

@@ -1,6 +1,13 @@
 //! The simulated Khepera I: body and sensor geometry, IR proximity model, wheels,
 //! Braitenberg exploration and the stop-and-sense simulation loop.
 
+pub mod ir_sensor;
+pub mod khepera;
+pub mod calibration_rig;
+pub mod braitenberg;
 pub mod pose;
+// pub mod simulator; (waits for the odometry API)
+pub mod wheels;
 
+pub use ir_sensor::IrModel;
 pub use pose::Pose;

@@ -1,1 +1,5 @@
-//! Run logs in JSON Lines (DESIGN §9).
+//! Run logs in JSON Lines (DESIGN §9): a header line, then one line per stop.
+
+pub mod log;
+
+pub use log::{LogHeader, LogStop, RunLog};

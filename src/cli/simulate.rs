@@ -1,0 +1,167 @@
+//! `gridfuse simulate`: explore a world, stop N times, write the run log.
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use crate::odometry::{Calibration, RecalibrationPolicy};
+use crate::robot::simulator::{coverage, simulate, SimConfig, SimSummary};
+use crate::robot::wheels::WheelParams;
+use crate::robot::IrModel;
+use crate::world::World;
+use crate::{Error, Result};
+
+/// Options shared by `simulate` and `map`: the world, the run and the odometry.
+#[derive(Debug, Clone, ClapArgs)]
+pub struct RunArgs {
+    /// World file (TOML).
+    #[arg(long)]
+    pub world: PathBuf,
+    /// Stops (local maps) to record.
+    #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
+    pub stops: usize,
+    /// Seed of every random choice in the run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Motion steps between stops.
+    #[arg(long, default_value_t = 10)]
+    pub steps_per_stop: usize,
+    /// True wheel-diameter ratio E_d = D_R/D_L.
+    #[arg(long)]
+    pub ed: Option<f64>,
+    /// True wheelbase ratio E_b = b_actual/b_nominal.
+    #[arg(long)]
+    pub eb: Option<f64>,
+    /// Per-step relative slip σ of each wheel (0.02 = 2 %).
+    #[arg(long)]
+    pub slip: Option<f64>,
+    /// Odometry calibration from `gridfuse umbmark --out` (default: run UMBmark first).
+    #[arg(long, conflicts_with_all = ["umbmark", "nominal_odometry"])]
+    pub calibration: Option<PathBuf>,
+    /// Run UMBmark in the simulator first and correct the odometry with it (the default).
+    #[arg(long)]
+    pub umbmark: bool,
+    /// Use the nominal wheel model, no UMBmark correction.
+    #[arg(long, conflicts_with = "umbmark")]
+    pub nominal_odometry: bool,
+    /// Periodic pose correction threshold, mm of weighted travel (0 = never).
+    #[arg(long, default_value_t = crate::odometry::DEFAULT_RECALIBRATE_MM)]
+    pub recalibrate_mm: f64,
+}
+
+/// Explore, stop N times, record per stop the readings, their average, the true and the
+/// odometric pose.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Output log (JSON Lines).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+impl RunArgs {
+    /// The true wheels from the options (defaults where not given).
+    pub fn wheels(&self) -> Result<WheelParams> {
+        let d = WheelParams::default();
+        let w = WheelParams {
+            ed: self.ed.unwrap_or(d.ed),
+            eb: self.eb.unwrap_or(d.eb),
+            slip: self.slip.unwrap_or(d.slip),
+        };
+        w.validate()?;
+        Ok(w)
+    }
+
+    /// The odometry calibration: from a file, nominal, or by running UMBmark (default).
+    pub fn calibration(&self, wheels: &WheelParams) -> Result<Calibration> {
+        if let Some(p) = &self.calibration {
+            return Calibration::load(p);
+        }
+        if self.nominal_odometry {
+            return Ok(Calibration::nominal());
+        }
+        Ok(crate::odometry::umbmark::calibrate(wheels, self.seed))
+    }
+
+    /// The simulation configuration.
+    pub fn config(&self) -> Result<SimConfig> {
+        if !(self.recalibrate_mm.is_finite() && self.recalibrate_mm >= 0.0) {
+            return Err(Error::Usage(format!(
+                "--recalibrate-mm must be >= 0, got {}",
+                self.recalibrate_mm
+            )));
+        }
+        if self.steps_per_stop == 0 {
+            return Err(Error::Usage("--steps-per-stop must be at least 1".into()));
+        }
+        let wheels = self.wheels()?;
+        let calibration = self.calibration(&wheels)?;
+        Ok(SimConfig {
+            stops: self.stops,
+            steps_per_stop: self.steps_per_stop,
+            seed: self.seed,
+            wheels,
+            calibration,
+            recalibration: (self.recalibrate_mm > 0.0)
+                .then(|| RecalibrationPolicy::with_threshold_mm(self.recalibrate_mm)),
+            ..SimConfig::default()
+        })
+    }
+}
+
+/// The one-line summary, and the pose errors of the three odometry variants.
+pub fn summary_line(world: &World, s: &SimSummary) -> String {
+    let (vis, free) = coverage(world, &s.path, 50.0);
+    format!(
+        "{}: {} stops, {} collisions avoided, {} pose corrections, coverage {:.1}% of {} free 50 mm cells, mean pose error {:.1} mm / {:.2} deg",
+        world.name,
+        s.stops,
+        s.bumps,
+        s.calibrations,
+        100.0 * vis as f64 / free.max(1) as f64,
+        free,
+        s.mean_pose_error_mm,
+        s.mean_heading_error_deg
+    )
+}
+
+/// The same run (same true path: the odometry does not steer) with nominal odometry,
+/// UMBmark-corrected odometry, and corrected odometry plus periodic correction.
+pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Result<String> {
+    let umb = crate::odometry::umbmark::calibrate(&cfg.wheels, cfg.seed);
+    let policy = cfg
+        .recalibration
+        .unwrap_or_else(|| RecalibrationPolicy::with_threshold_mm(crate::odometry::DEFAULT_RECALIBRATE_MM));
+    let variants = [
+        ("nominal", Calibration::nominal(), None),
+        ("umbmark", umb, None),
+        ("umbmark+periodic", umb, Some(policy)),
+    ];
+    let mut out = String::from("mean pose error:");
+    for (name, calibration, recalibration) in variants {
+        let c = SimConfig {
+            calibration,
+            recalibration,
+            ..cfg.clone()
+        };
+        let (_, s) = simulate(world, ir, &c);
+        out.push_str(&format!(
+            " {name} {:.1} mm / {:.2} deg;",
+            s.mean_pose_error_mm, s.mean_heading_error_deg
+        ));
+    }
+    out.pop();
+    Ok(out)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let world = World::load(&a.run.world)?;
+    let cfg = a.run.config()?;
+    let ir = IrModel::default();
+    let (log, summary) = simulate(&world, &ir, &cfg);
+    log.save(&a.out)?;
+    println!("{}", summary_line(&world, &summary));
+    println!("{}", odometry_comparison(&world, &ir, &cfg)?);
+    Ok(())
+}

@@ -1,0 +1,35 @@
+//! `gridfuse world-png`: the ground truth of a world, to look at.
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use crate::output::grey::GreyImage;
+use crate::output::png::write_png;
+use crate::world::{TruthRaster, World};
+use crate::{Error, Result};
+
+/// Renders a world's ground truth (occupied dark) as a PNG.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// World file (TOML).
+    #[arg(long)]
+    pub world: PathBuf,
+    /// Cell size, mm per pixel.
+    #[arg(long, default_value_t = 1.0)]
+    pub cell_mm: f64,
+    /// Output PNG.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(a: Args) -> Result<()> {
+    if !(a.cell_mm.is_finite() && a.cell_mm > 0.0) {
+        return Err(Error::Usage(format!("--cell-mm must be positive, got {}", a.cell_mm)));
+    }
+    let world = World::load(&a.world)?;
+    let r = TruthRaster::of_world(&world, a.cell_mm);
+    write_png(&a.out, &GreyImage::from_truth(&r.cells, r.cols, r.rows))?;
+    println!("{}: {} × {} px at {} mm/px -> {}", world.name, r.cols, r.rows, a.cell_mm, a.out.display());
+    Ok(())
+}

@@ -1,0 +1,299 @@
+//! The run log: what a robot knew at each stop, enough to re-render the map.
+//!
+//! Line 1: `{"format": "gridfuse-log/1", "world": …, "seed": …, "robot": {…}, …}`.
+//! Then one line per stop: `{"stop": i, "odom_pose": [x_mm, y_mm, θ_deg], "true_pose":
+//! [...] (optional), "readings": [[8 ints] × n], "sensors": [8 averaged], "calibrated": bool, …}`.
+//! Unknown fields are ignored; a missing or bad required field is an error naming the line.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+
+use crate::constants::{IR_MAX, N_SENSORS};
+use crate::robot::Pose;
+use crate::{Error, Result};
+
+/// The format string of the header.
+pub const LOG_FORMAT: &str = "gridfuse-log/1";
+
+/// The header line. Fields other than `format` are informative; a real robot's log may
+/// carry only `format`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct LogHeader {
+    pub format: String,
+    /// World name (simulated runs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world: Option<String>,
+    /// World file the run was simulated in, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub world_path: Option<String>,
+    /// Seed of the simulation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Robot and simulation parameters, free-form.
+    #[serde(default, skip_serializing_if = "Value::is_null")]
+    pub robot: Value,
+    /// Anything else the producer recorded.
+    #[serde(flatten)]
+    pub extra: Map<String, Value>,
+}
+
+/// One stop: the pose the robot believed, optionally the true pose, and its readings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LogStop {
+    /// Stop index (0-based, increasing).
+    pub stop: usize,
+    /// The odometric (believed) pose.
+    pub odom_pose: Pose,
+    /// The true pose, when known (simulation).
+    pub true_pose: Option<Pose>,
+    /// The raw readings, `n × 8`, each 0..1023.
+    pub readings: Vec<[u16; N_SENSORS]>,
+    /// The per-sensor averages of `readings` (what the mapper uses).
+    pub sensors: [f32; N_SENSORS],
+    /// Whether the pose was corrected (recalibrated) at this stop.
+    pub calibrated: bool,
+    /// The correction applied at calibration, `[dx_mm, dy_mm, dθ_deg]`, if any.
+    pub correction: Option<[f64; 3]>,
+    /// Bumps (stopped steps) since the previous stop.
+    pub bumps: u32,
+}
+
+/// A whole run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunLog {
+    pub header: LogHeader,
+    pub stops: Vec<LogStop>,
+}
+
+impl LogHeader {
+    /// A header with the format string set.
+    pub fn new() -> Self {
+        LogHeader {
+            format: LOG_FORMAT.to_string(),
+            ..Default::default()
+        }
+    }
+}
+
+fn round3(v: f64) -> f64 {
+    (v * 1000.0).round() / 1000.0
+}
+
+fn pose_json(p: Pose) -> Value {
+    let f = p.to_file();
+    Value::from(vec![round3(f[0]), round3(f[1]), round3(f[2])])
+}
+
+impl LogStop {
+    /// The stop as one JSON object.
+    pub fn to_json(&self) -> Value {
+        let mut m = Map::new();
+        m.insert("stop".into(), self.stop.into());
+        m.insert("odom_pose".into(), pose_json(self.odom_pose));
+        if let Some(t) = self.true_pose {
+            m.insert("true_pose".into(), pose_json(t));
+        }
+        m.insert(
+            "readings".into(),
+            Value::from(self.readings.iter().map(|r| r.to_vec()).collect::<Vec<_>>()),
+        );
+        m.insert(
+            "sensors".into(),
+            Value::from(self.sensors.iter().map(|&s| s as f64).collect::<Vec<_>>()),
+        );
+        m.insert("calibrated".into(), self.calibrated.into());
+        if let Some(c) = self.correction {
+            m.insert("correction".into(), Value::from(c.map(round3).to_vec()));
+        }
+        m.insert("bumps".into(), self.bumps.into());
+        Value::Object(m)
+    }
+}
+
+impl RunLog {
+    /// Writes the log as JSON Lines to any writer.
+    pub fn write_to(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        serde_json::to_writer(&mut *w, &self.header)?;
+        w.write_all(b"\n")?;
+        for s in &self.stops {
+            serde_json::to_writer(&mut *w, &s.to_json())?;
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    }
+
+    /// Writes the log atomically (temporary file, then rename).
+    pub fn save(&self, path: &Path) -> Result<()> {
+        crate::output::atomic::write_file(path, |w| self.write_to(w))
+    }
+
+    /// Reads and validates a log file.
+    pub fn load(path: &Path) -> Result<RunLog> {
+        let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        RunLog::read(BufReader::new(f), path)
+    }
+
+    /// Reads and validates a log from a reader; `path` is used in messages.
+    pub fn read(reader: impl BufRead, path: &Path) -> Result<RunLog> {
+        let mut header: Option<LogHeader> = None;
+        let mut stops = Vec::new();
+        for (i, line) in reader.lines().enumerate() {
+            let n = i + 1;
+            let line = line.map_err(|e| Error::io(path, e))?;
+            if line.trim().is_empty() {
+                continue;
+            }
+            let v: Value = serde_json::from_str(&line)
+                .map_err(|e| Error::parse(path, n, "(line)", format!("not valid JSON: {e}")))?;
+            match &header {
+                None => {
+                    let h: LogHeader = serde_json::from_value(v).map_err(|e| {
+                        Error::parse(path, n, "format", format!("bad header: {e}"))
+                    })?;
+                    if h.format != LOG_FORMAT {
+                        return Err(Error::parse(
+                            path,
+                            n,
+                            "format",
+                            format!("expected {LOG_FORMAT:?}, got {:?}", h.format),
+                        ));
+                    }
+                    header = Some(h);
+                }
+                Some(_) => {
+                    let s = parse_stop(&v, path, n)?;
+                    if let Some(prev) = stops.last() {
+                        let p: &LogStop = prev;
+                        if s.stop <= p.stop {
+                            return Err(Error::parse(
+                                path,
+                                n,
+                                "stop",
+                                format!("stop {} does not follow stop {}", s.stop, p.stop),
+                            ));
+                        }
+                    }
+                    stops.push(s);
+                }
+            }
+        }
+        let header =
+            header.ok_or_else(|| Error::parse(path, 1, "format", "empty log: no header line"))?;
+        Ok(RunLog { header, stops })
+    }
+}
+
+fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
+    let bad = |field: &str, msg: String| Error::parse(path, n, field, msg);
+    let obj = v
+        .as_object()
+        .ok_or_else(|| bad("(line)", "a stop must be a JSON object".into()))?;
+    let get = |field: &str| {
+        obj.get(field)
+            .ok_or_else(|| bad(field, "missing required field".into()))
+    };
+    let stop = get("stop")?
+        .as_u64()
+        .ok_or_else(|| bad("stop", "must be a non-negative integer".into()))? as usize;
+    let pose = |field: &str, v: &Value| -> Result<Pose> {
+        let a = v
+            .as_array()
+            .filter(|a| a.len() == 3)
+            .ok_or_else(|| bad(field, "must be [x_mm, y_mm, theta_deg]".into()))?;
+        let mut p = [0.0; 3];
+        for (k, x) in a.iter().enumerate() {
+            p[k] = x
+                .as_f64()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| bad(field, format!("element {k} must be a finite number, got {x}")))?;
+        }
+        Ok(Pose::from_file(p))
+    };
+    let odom_pose = pose("odom_pose", get("odom_pose")?)?;
+    let true_pose = match obj.get("true_pose") {
+        None | Some(Value::Null) => None,
+        Some(v) => Some(pose("true_pose", v)?),
+    };
+    let reading = |field: &str, x: &Value| -> Result<f64> {
+        let r = x
+            .as_f64()
+            .filter(|r| r.is_finite())
+            .ok_or_else(|| bad(field, format!("a reading must be a number, got {x}")))?;
+        if !(0.0..=IR_MAX as f64).contains(&r) {
+            return Err(bad(field, format!("reading {r} is outside 0..{IR_MAX}")));
+        }
+        Ok(r)
+    };
+    let mut readings = Vec::new();
+    if let Some(rv) = obj.get("readings") {
+        let rows = rv
+            .as_array()
+            .ok_or_else(|| bad("readings", "must be a list of 8-value lists".into()))?;
+        for row in rows {
+            let a = row
+                .as_array()
+                .filter(|a| a.len() == N_SENSORS)
+                .ok_or_else(|| bad("readings", format!("each reading must list {N_SENSORS} values")))?;
+            let mut r = [0u16; N_SENSORS];
+            for (k, x) in a.iter().enumerate() {
+                let val = reading("readings", x)?;
+                if val.fract() != 0.0 {
+                    return Err(bad("readings", format!("raw readings are integers, got {val}")));
+                }
+                r[k] = val as u16;
+            }
+            readings.push(r);
+        }
+    }
+    let sensors = match obj.get("sensors") {
+        Some(sv) => {
+            let a = sv
+                .as_array()
+                .filter(|a| a.len() == N_SENSORS)
+                .ok_or_else(|| bad("sensors", format!("must list {N_SENSORS} averaged values")))?;
+            let mut s = [0f32; N_SENSORS];
+            for (k, x) in a.iter().enumerate() {
+                s[k] = reading("sensors", x)? as f32;
+            }
+            s
+        }
+        None if !readings.is_empty() => crate::robot::ir_sensor::average(&readings),
+        None => return Err(bad("sensors", "missing required field (and no readings to average)".into())),
+    };
+    let calibrated = match obj.get("calibrated") {
+        None | Some(Value::Null) => false,
+        Some(Value::Bool(b)) => *b,
+        Some(x) => return Err(bad("calibrated", format!("must be true or false, got {x}"))),
+    };
+    let correction = match obj.get("correction") {
+        None | Some(Value::Null) => None,
+        Some(c) => {
+            let a = c
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .ok_or_else(|| bad("correction", "must be [dx_mm, dy_mm, dtheta_deg]".into()))?;
+            let mut out = [0.0; 3];
+            for (k, x) in a.iter().enumerate() {
+                out[k] = x
+                    .as_f64()
+                    .filter(|x| x.is_finite())
+                    .ok_or_else(|| bad("correction", "elements must be finite numbers".into()))?;
+            }
+            Some(out)
+        }
+    };
+    let bumps = obj.get("bumps").and_then(Value::as_u64).unwrap_or(0) as u32;
+    Ok(LogStop {
+        stop,
+        odom_pose,
+        true_pose,
+        readings,
+        sensors,
+        calibrated,
+        correction,
+        bumps,
+    })
+}

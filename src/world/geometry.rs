@@ -1,0 +1,168 @@
+//! Geometry on obstacles: ray casting, containment, distance.
+
+use super::shape::ShapeKind;
+
+/// Where a ray first meets an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayHit {
+    /// Distance along the ray, mm.
+    pub distance_mm: f64,
+    /// Outward unit normal of the surface at the hit.
+    pub normal: [f64; 2],
+    /// Surface reflectivity (wood = 1.0).
+    pub reflectivity: f64,
+    /// Index of the obstacle hit in [`crate::world::World::shapes`].
+    pub shape: usize,
+}
+
+impl ShapeKind {
+    /// Distance along the unit ray `origin + t·dir` (t > 0) to the surface and the
+    /// outward normal there. A ray starting inside the shape returns `None`.
+    pub fn ray_cast(&self, origin: [f64; 2], dir: [f64; 2]) -> Option<(f64, [f64; 2])> {
+        match *self {
+            ShapeKind::Box {
+                center,
+                half,
+                angle,
+            } => {
+                let (s, c) = angle.sin_cos();
+                let rx = origin[0] - center[0];
+                let ry = origin[1] - center[1];
+                // Ray in the box frame.
+                let o = [c * rx + s * ry, -s * rx + c * ry];
+                let d = [c * dir[0] + s * dir[1], -s * dir[0] + c * dir[1]];
+                let mut t_enter = f64::NEG_INFINITY;
+                let mut t_exit = f64::INFINITY;
+                let mut axis = 0usize;
+                let mut sign = 0.0;
+                for a in 0..2 {
+                    if d[a].abs() < 1e-12 {
+                        if o[a].abs() > half[a] {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let t1 = (-half[a] - o[a]) / d[a];
+                    let t2 = (half[a] - o[a]) / d[a];
+                    let (tn, tf, sg) = if t1 < t2 {
+                        (t1, t2, -1.0)
+                    } else {
+                        (t2, t1, 1.0)
+                    };
+                    if tn > t_enter {
+                        t_enter = tn;
+                        axis = a;
+                        sign = sg;
+                    }
+                    t_exit = t_exit.min(tf);
+                }
+                if t_enter > t_exit || t_enter <= 0.0 {
+                    return None;
+                }
+                let n_local = if axis == 0 { [sign, 0.0] } else { [0.0, sign] };
+                let normal = [c * n_local[0] - s * n_local[1], s * n_local[0] + c * n_local[1]];
+                Some((t_enter, normal))
+            }
+            ShapeKind::Circle { center, radius } => {
+                let ox = origin[0] - center[0];
+                let oy = origin[1] - center[1];
+                let b = ox * dir[0] + oy * dir[1];
+                let cc = ox * ox + oy * oy - radius * radius;
+                if cc <= 0.0 {
+                    return None;
+                }
+                let disc = b * b - cc;
+                if disc < 0.0 {
+                    return None;
+                }
+                let t = -b - disc.sqrt();
+                if t <= 0.0 {
+                    return None;
+                }
+                let px = ox + t * dir[0];
+                let py = oy + t * dir[1];
+                Some((t, [px / radius, py / radius]))
+            }
+        }
+    }
+
+    /// Signed distance from a point to the surface, mm (negative inside).
+    pub fn signed_distance(&self, p: [f64; 2]) -> f64 {
+        match *self {
+            ShapeKind::Box {
+                center,
+                half,
+                angle,
+            } => {
+                let (s, c) = angle.sin_cos();
+                let rx = p[0] - center[0];
+                let ry = p[1] - center[1];
+                let qx = (c * rx + s * ry).abs() - half[0];
+                let qy = (-s * rx + c * ry).abs() - half[1];
+                let outside = qx.max(0.0).hypot(qy.max(0.0));
+                let inside = qx.max(qy).min(0.0);
+                outside + inside
+            }
+            ShapeKind::Circle { center, radius } => {
+                (p[0] - center[0]).hypot(p[1] - center[1]) - radius
+            }
+        }
+    }
+
+    /// Is the point inside (or on) the shape?
+    pub fn contains(&self, p: [f64; 2]) -> bool {
+        self.signed_distance(p) <= 0.0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ray_hits_box_face() {
+        let b = ShapeKind::Box {
+            center: [100.0, 0.0],
+            half: [10.0, 50.0],
+            angle: 0.0,
+        };
+        let (t, n) = b.ray_cast([0.0, 0.0], [1.0, 0.0]).unwrap();
+        assert!((t - 90.0).abs() < 1e-9);
+        assert!((n[0] + 1.0).abs() < 1e-9 && n[1].abs() < 1e-9);
+        assert!(b.ray_cast([0.0, 0.0], [-1.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn ray_hits_rotated_box() {
+        let b = ShapeKind::Box {
+            center: [0.0, 0.0],
+            half: [10.0, 10.0],
+            angle: std::f64::consts::FRAC_PI_4,
+        };
+        let (t, n) = b.ray_cast([-50.0, 0.0], [1.0, 0.0]).unwrap();
+        assert!((t - (50.0 - 10.0 * 2f64.sqrt())).abs() < 1e-9);
+        assert!((n[0] + 0.5f64.sqrt()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn ray_hits_circle() {
+        let c = ShapeKind::Circle {
+            center: [0.0, 50.0],
+            radius: 10.0,
+        };
+        let (t, n) = c.ray_cast([0.0, 0.0], [0.0, 1.0]).unwrap();
+        assert!((t - 40.0).abs() < 1e-9 && (n[1] + 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn signed_distance_box() {
+        let b = ShapeKind::Box {
+            center: [0.0, 0.0],
+            half: [10.0, 5.0],
+            angle: 0.0,
+        };
+        assert!((b.signed_distance([20.0, 0.0]) - 10.0).abs() < 1e-9);
+        assert!((b.signed_distance([0.0, 0.0]) + 5.0).abs() < 1e-9);
+        assert!((b.signed_distance([13.0, 9.0]) - 5.0).abs() < 1e-9);
+    }
+}

@@ -1,0 +1,266 @@
+//! A world: extent, start pose and obstacles, loaded from TOML and validated.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use super::file::{field_of, line_of, WorldFile, BUILTIN_MATERIALS, DEFAULT_WALL_THICKNESS_MM};
+use super::geometry::RayHit;
+use super::shape::{Shape, ShapeKind};
+use crate::constants::ROBOT_RADIUS_MM;
+use crate::robot::Pose;
+use crate::{Error, Result};
+
+/// A validated world. Millimetres and radians.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    /// The world's name (from the file, else the file stem).
+    pub name: String,
+    /// Extent `[width, height]`, mm; the origin is the lower-left corner.
+    pub size_mm: [f64; 2],
+    /// Where the robot starts.
+    pub start: Pose,
+    /// All obstacles: walls first, then rectangles, then circles, in file order.
+    pub shapes: Vec<Shape>,
+    /// Where it was loaded from, if from a file.
+    pub path: Option<PathBuf>,
+}
+
+impl World {
+    /// Loads and validates a world file.
+    pub fn load(path: &Path) -> Result<World> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        World::parse(&text, path)
+    }
+
+    /// Parses and validates world TOML; `path` is used in messages.
+    pub fn parse(text: &str, path: &Path) -> Result<World> {
+        let file: WorldFile = toml::from_str(text).map_err(|e| {
+            let span = e.span();
+            let line = span.clone().map_or(1, |s| line_of(text, s.start));
+            let msg = e.message().to_string();
+            Error::parse(path, line, field_of(&msg, text, span), msg)
+        })?;
+        let err = |span: &std::ops::Range<usize>, field: String, msg: String| {
+            Error::parse(path, line_of(text, span.start), field, msg)
+        };
+
+        let mut materials: BTreeMap<String, f64> = BUILTIN_MATERIALS
+            .iter()
+            .map(|(n, r)| (n.to_string(), *r))
+            .collect();
+        for (name, refl) in &file.materials {
+            let v = *refl.get_ref();
+            if !(v.is_finite() && v > 0.0) {
+                return Err(err(
+                    &refl.span(),
+                    format!("materials.{name}"),
+                    format!("reflectivity must be a positive number, got {v}"),
+                ));
+            }
+            materials.insert(name.clone(), v);
+        }
+        let material = |name: &Option<String>, span: &std::ops::Range<usize>, field: String| {
+            let n = name.as_deref().unwrap_or("wood");
+            materials.get(n).copied().ok_or_else(|| {
+                err(
+                    span,
+                    field,
+                    format!(
+                        "unknown material {n:?} (known: {}; add it under [materials])",
+                        materials.keys().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                )
+            })
+        };
+
+        let size = *file.size_mm.get_ref();
+        if !(size.iter().all(|v| v.is_finite() && *v > 0.0)) {
+            return Err(err(
+                &file.size_mm.span(),
+                "size_mm".into(),
+                format!("both sizes must be positive, got {size:?}"),
+            ));
+        }
+
+        let mut shapes = Vec::new();
+        for (i, w) in file.wall.iter().enumerate() {
+            let s = w.get_ref();
+            let label = format!("wall[{i}]");
+            let t = s.thickness_mm.unwrap_or(DEFAULT_WALL_THICKNESS_MM);
+            if !(t.is_finite() && t > 0.0) {
+                return Err(err(&w.span(), format!("{label}.thickness_mm"), format!("must be positive, got {t}")));
+            }
+            check_finite(&[s.from[0], s.from[1], s.to[0], s.to[1]])
+                .map_err(|m| err(&w.span(), format!("{label}.from/to"), m))?;
+            if s.from == s.to {
+                return Err(err(&w.span(), format!("{label}.to"), "a wall needs two different end points".into()));
+            }
+            let refl = material(&s.material, &w.span(), format!("{label}.material"))?;
+            shapes.push((w.span(), Shape { kind: ShapeKind::wall(s.from, s.to, t), reflectivity: refl, label }));
+        }
+        for (i, r) in file.rect.iter().enumerate() {
+            let s = r.get_ref();
+            let label = format!("rect[{i}]");
+            if !(s.size.iter().all(|v| v.is_finite() && *v > 0.0)) {
+                return Err(err(&r.span(), format!("{label}.size"), format!("both sizes must be positive, got {:?}", s.size)));
+            }
+            check_finite(&s.center).map_err(|m| err(&r.span(), format!("{label}.center"), m))?;
+            let angle = s.angle_deg.unwrap_or(0.0);
+            check_finite(&[angle]).map_err(|m| err(&r.span(), format!("{label}.angle_deg"), m))?;
+            let refl = material(&s.material, &r.span(), format!("{label}.material"))?;
+            let kind = ShapeKind::Box {
+                center: s.center,
+                half: [s.size[0] / 2.0, s.size[1] / 2.0],
+                angle: angle.to_radians(),
+            };
+            shapes.push((r.span(), Shape { kind, reflectivity: refl, label }));
+        }
+        for (i, c) in file.circle.iter().enumerate() {
+            let s = c.get_ref();
+            let label = format!("circle[{i}]");
+            if !(s.radius_mm.is_finite() && s.radius_mm > 0.0) {
+                return Err(err(&c.span(), format!("{label}.radius_mm"), format!("must be positive, got {}", s.radius_mm)));
+            }
+            check_finite(&s.center).map_err(|m| err(&c.span(), format!("{label}.center"), m))?;
+            let refl = material(&s.material, &c.span(), format!("{label}.material"))?;
+            let kind = ShapeKind::Circle { center: s.center, radius: s.radius_mm };
+            shapes.push((c.span(), Shape { kind, reflectivity: refl, label }));
+        }
+        for (span, shape) in &shapes {
+            let b = shape.kind.bounds();
+            let tol = 1e-9;
+            if b[0] < -tol || b[1] < -tol || b[2] > size[0] + tol || b[3] > size[1] + tol {
+                return Err(err(
+                    span,
+                    shape.label.clone(),
+                    format!(
+                        "obstacle extends outside the map [0, {}] × [0, {}] mm (its bounds: x {:.1}..{:.1}, y {:.1}..{:.1})",
+                        size[0], size[1], b[0], b[2], b[1], b[3]
+                    ),
+                ));
+            }
+        }
+
+        let sp = file.start.get_ref().pose;
+        check_finite(&sp).map_err(|m| err(&file.start.span(), "start.pose".into(), m))?;
+        let start = Pose::from_file(sp);
+        let name = file.name.clone().unwrap_or_else(|| {
+            path.file_stem().map_or("world".into(), |s| s.to_string_lossy().into_owned())
+        });
+        let world = World {
+            name,
+            size_mm: size,
+            start,
+            shapes: shapes.into_iter().map(|(_, s)| s).collect(),
+            path: Some(path.to_path_buf()),
+        };
+        if !world.disc_fits(start.x, start.y, ROBOT_RADIUS_MM) {
+            let what = world
+                .shapes
+                .iter()
+                .find(|s| s.kind.signed_distance([start.x, start.y]) < ROBOT_RADIUS_MM)
+                .map_or("the map's edge".to_string(), |s| s.label.clone());
+            return Err(err(
+                &file.start.span(),
+                "start.pose".into(),
+                format!(
+                    "the robot (radius {ROBOT_RADIUS_MM} mm) at ({}, {}) overlaps {what}",
+                    sp[0], sp[1]
+                ),
+            ));
+        }
+        Ok(world)
+    }
+
+    /// Is the point inside an obstacle (or outside the map)?
+    pub fn is_occupied(&self, p: [f64; 2]) -> bool {
+        if p[0] < 0.0 || p[1] < 0.0 || p[0] > self.size_mm[0] || p[1] > self.size_mm[1] {
+            return true;
+        }
+        self.shapes.iter().any(|s| s.kind.contains(p))
+    }
+
+    /// Is the point inside an obstacle? (Points outside the map are not.)
+    pub fn in_obstacle(&self, p: [f64; 2]) -> bool {
+        self.shapes.iter().any(|s| s.kind.contains(p))
+    }
+
+    /// Does a disc of `radius` mm at (x, y) fit: inside the map and clear of every obstacle?
+    pub fn disc_fits(&self, x: f64, y: f64, radius: f64) -> bool {
+        x - radius >= 0.0
+            && y - radius >= 0.0
+            && x + radius <= self.size_mm[0]
+            && y + radius <= self.size_mm[1]
+            && self
+                .shapes
+                .iter()
+                .all(|s| s.kind.signed_distance([x, y]) >= radius)
+    }
+
+    /// The first obstacle along the unit ray `origin + t·dir`, 0 < t ≤ `max_mm`.
+    pub fn ray_cast(&self, origin: [f64; 2], dir: [f64; 2], max_mm: f64) -> Option<RayHit> {
+        let mut best: Option<RayHit> = None;
+        for (i, s) in self.shapes.iter().enumerate() {
+            if let Some((t, n)) = s.kind.ray_cast(origin, dir) {
+                if t <= max_mm && best.is_none_or(|b| t < b.distance_mm) {
+                    best = Some(RayHit {
+                        distance_mm: t,
+                        normal: n,
+                        reflectivity: s.reflectivity,
+                        shape: i,
+                    });
+                }
+            }
+        }
+        best
+    }
+
+    /// Is the straight line from `from` to `to` clear of obstacles (the end point's own
+    /// obstacle not counted: a point on or in an obstacle is visible if the line meets
+    /// no other obstacle first and enters this one less than `depth_mm` before `to`)?
+    pub fn line_of_sight(&self, from: [f64; 2], to: [f64; 2], depth_mm: f64) -> bool {
+        let dx = to[0] - from[0];
+        let dy = to[1] - from[1];
+        let len = dx.hypot(dy);
+        if len < 1e-12 {
+            return true;
+        }
+        let dir = [dx / len, dy / len];
+        match self.ray_cast(from, dir, len) {
+            None => true,
+            Some(hit) => {
+                let contains_end = self.shapes[hit.shape].kind.contains(to);
+                contains_end && len - hit.distance_mm <= depth_mm
+            }
+        }
+    }
+}
+
+fn check_finite(v: &[f64]) -> std::result::Result<(), String> {
+    if v.iter().all(|x| x.is_finite()) {
+        Ok(())
+    } else {
+        Err(format!("values must be finite numbers, got {v:?}"))
+    }
+}
+
+impl World {
+    /// A world built in code (no file): used by calibration experiments and tests.
+    pub fn from_shapes(name: &str, size_mm: [f64; 2], start: Pose, shapes: Vec<Shape>) -> World {
+        World {
+            name: name.to_string(),
+            size_mm,
+            start,
+            shapes,
+            path: None,
+        }
+    }
+
+    /// The reflectivity of a material by name (built-in ones only).
+    pub fn builtin_material(name: &str) -> Option<f64> {
+        BUILTIN_MATERIALS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, r)| *r)
+    }
+}

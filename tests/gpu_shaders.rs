@@ -1,0 +1,213 @@
+//! Every WGSL kernel parses and validates with naga, and every struct the kernels
+//! share with Rust has the Rust layout — no GPU needed.
+
+use std::mem::{offset_of, size_of};
+
+use gridfuse::gpu::layout::{
+    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuStop, Kernel, NetUniform,
+    TileWork, SHARED_SOURCES,
+};
+
+/// Parses and validates one kernel; on failure, an error naming file and line.
+fn check_kernel(kernel: Kernel) -> Result<naga::Module, String> {
+    let src = kernel_source(kernel);
+    let where_ = |loc: Option<naga::SourceLocation>| match loc {
+        Some(l) => {
+            let (file, line) = locate_line(kernel, l.line_number as usize);
+            format!("{file}:{line}:{}", l.line_position)
+        }
+        None => format!("{} (no location)", kernel.file_name()),
+    };
+    let module = naga::front::wgsl::parse_str(&src).map_err(|e| {
+        format!(
+            "{}: parse error: {}\n{}",
+            where_(e.location(&src)),
+            e.message(),
+            e.emit_to_string(&src)
+        )
+    })?;
+    let mut validator = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::default(),
+    );
+    validator.validate(&module).map_err(|e| {
+        format!(
+            "{}: validation error: {e}\n{}",
+            where_(e.location(&src)),
+            e.emit_to_string(&src)
+        )
+    })?;
+    Ok(module)
+}
+
+#[test]
+fn every_kernel_parses_and_validates() {
+    let errors: Vec<String> = Kernel::ALL
+        .iter()
+        .filter_map(|&k| check_kernel(k).err())
+        .collect();
+    assert!(errors.is_empty(), "WGSL errors:\n{}", errors.join("\n\n"));
+}
+
+#[test]
+fn every_kernel_has_its_entry_point() {
+    for k in Kernel::ALL {
+        let m = check_kernel(k).expect("valid kernel");
+        assert!(
+            m.entry_points
+                .iter()
+                .any(|e| e.name == k.entry_point() && e.stage == naga::ShaderStage::Compute),
+            "{} lacks compute entry point {}",
+            k.file_name(),
+            k.entry_point()
+        );
+    }
+}
+
+/// Every `.wgsl` file in shaders/ is part of a kernel, so every one is validated above.
+#[test]
+fn every_shader_file_is_compiled() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("shaders");
+    let used: Vec<String> = Kernel::ALL
+        .iter()
+        .flat_map(|&k| kernel_parts(k).into_iter().map(|(name, _)| name))
+        .collect();
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).expect("shaders/ readable") {
+        let name = entry.expect("dir entry").file_name().to_string_lossy().into_owned();
+        if name.ends_with(".wgsl") {
+            n += 1;
+            let path = format!("shaders/{name}");
+            assert!(used.contains(&path), "{path} is not part of any kernel");
+        }
+    }
+    assert_eq!(n, Kernel::ALL.len() + SHARED_SOURCES.len());
+}
+
+/// (WGSL member name, Rust byte offset) for every member, and the Rust size.
+struct RustLayout {
+    wgsl_name: &'static str,
+    size: usize,
+    members: Vec<(&'static str, usize)>,
+}
+
+fn rust_layouts() -> Vec<RustLayout> {
+    let pad = offset_of!(FuseParams, _pad);
+    vec![
+        RustLayout {
+            wgsl_name: "FuseParams",
+            size: size_of::<FuseParams>(),
+            members: vec![
+                ("origin_mm", offset_of!(FuseParams, origin_mm)),
+                ("cell_mm", offset_of!(FuseParams, cell_mm)),
+                ("radius_mm", offset_of!(FuseParams, radius_mm)),
+                ("cols", offset_of!(FuseParams, cols)),
+                ("rows", offset_of!(FuseParams, rows)),
+                ("groups_x", offset_of!(FuseParams, groups_x)),
+                ("n_items", offset_of!(FuseParams, n_items)),
+                ("eps", offset_of!(FuseParams, eps)),
+                ("j_prior", offset_of!(FuseParams, j_prior)),
+                ("clamp_lo", offset_of!(FuseParams, clamp_lo)),
+                ("clamp_hi", offset_of!(FuseParams, clamp_hi)),
+                ("k", offset_of!(FuseParams, k)),
+                ("_pad0", pad),
+                ("_pad1", pad + 4),
+                ("_pad2", pad + 8),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "NetUniform",
+            size: size_of::<NetUniform>(),
+            members: vec![
+                ("w_pos", offset_of!(NetUniform, w_pos)),
+                ("w2", offset_of!(NetUniform, w2)),
+                ("b2", offset_of!(NetUniform, b2)),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "GpuStop",
+            size: size_of::<GpuStop>(),
+            members: vec![
+                ("pos_mm", offset_of!(GpuStop, pos_mm)),
+                ("cos_sin", offset_of!(GpuStop, cos_sin)),
+                ("pre", offset_of!(GpuStop, pre)),
+                ("row0", offset_of!(GpuStop, row0)),
+                ("n_rows", offset_of!(GpuStop, n_rows)),
+                ("span_base", offset_of!(GpuStop, span_base)),
+                ("_pad", offset_of!(GpuStop, _pad)),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "TileWork",
+            size: size_of::<TileWork>(),
+            members: vec![
+                ("tile_x", offset_of!(TileWork, tile_x)),
+                ("tile_y", offset_of!(TileWork, tile_y)),
+                ("start", offset_of!(TileWork, start)),
+                ("count", offset_of!(TileWork, count)),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "EvalPoint",
+            size: size_of::<EvalPoint>(),
+            members: vec![
+                ("pos_mm", offset_of!(EvalPoint, pos_mm)),
+                ("stop", offset_of!(EvalPoint, stop)),
+                ("_pad", offset_of!(EvalPoint, _pad)),
+            ],
+        },
+    ]
+}
+
+#[test]
+fn struct_layouts_match_rust() {
+    let mut errors = Vec::new();
+    for k in Kernel::ALL {
+        let module = check_kernel(k).expect("valid kernel");
+        for want in rust_layouts() {
+            let Some((_, ty)) = module
+                .types
+                .iter()
+                .find(|(_, t)| t.name.as_deref() == Some(want.wgsl_name))
+            else {
+                errors.push(format!("{}: struct {} missing", k.file_name(), want.wgsl_name));
+                continue;
+            };
+            let naga::TypeInner::Struct { members, span } = &ty.inner else {
+                errors.push(format!("{} is not a struct", want.wgsl_name));
+                continue;
+            };
+            if *span as usize != want.size {
+                errors.push(format!(
+                    "{}: WGSL size {span} != Rust size_of {}",
+                    want.wgsl_name, want.size
+                ));
+            }
+            let got: Vec<(String, usize)> = members
+                .iter()
+                .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
+                .collect();
+            let expect: Vec<(String, usize)> =
+                want.members.iter().map(|(n, o)| (n.to_string(), *o)).collect();
+            if got != expect {
+                errors.push(format!(
+                    "{}: WGSL members {got:?}\n    != Rust {expect:?}",
+                    want.wgsl_name
+                ));
+            }
+        }
+    }
+    assert!(errors.is_empty(), "layout mismatches:\n{}", errors.join("\n"));
+}
+
+/// Constants come from Rust: the WGSL files themselves never restate them.
+#[test]
+fn shader_files_do_not_restate_shared_constants() {
+    for k in Kernel::ALL {
+        for (name, text) in kernel_parts(k).into_iter().skip(1) {
+            for c in ["const ISM_HIDDEN", "const TILE_W", "const TILE_H", "const PI", "const RULE_"] {
+                assert!(!text.contains(c), "{name} restates `{c}` (it comes from the prelude)");
+            }
+        }
+    }
+}
