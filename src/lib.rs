@@ -17,7 +17,7 @@ pub mod ism;
 pub mod odometry;
 pub mod output;
 pub mod robot;
-// pub mod runlog; (waits for output::atomic)
+pub mod runlog;
 pub mod world;
 
 pub use error::{Error, Result};

@@ -103,6 +103,9 @@ pub fn compare(dirs: &[PathBuf], out: &Path, text_scale: Option<usize>) -> Resul
 
 /// Reads `dir/map.png` and `dir/metrics.json`; a missing file is an error naming it.
 pub fn load_entry(dir: &Path) -> Result<MapEntry> {
+    if !dir.exists() {
+        return Err(Error::invalid(dir, "no such map folder"));
+    }
     if !dir.is_dir() {
         return Err(Error::invalid(
             dir,

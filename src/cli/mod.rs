@@ -5,7 +5,8 @@ use clap::{Parser, Subcommand};
 pub mod compare;
 pub mod ir_table;
 pub mod umbmark;
-// pub mod simulate; pub mod world_png; (wait for odometry/output APIs)
+pub mod simulate;
+pub mod world_png;
 
 /// Occupancy-grid mapping for Khepera-class robots from 8 IR proximity sensors.
 #[derive(Debug, Parser)]
@@ -17,6 +18,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Explore a world and record a run log (JSON Lines).
+    Simulate(simulate::Args),
+    /// Render a world's ground truth as a PNG.
+    WorldPng(world_png::Args),
     /// The simulator's Table I: one sensor facing a flat wall at each distance (CSV).
     IrTable(ir_table::Args),
     /// Maps side by side with a table of their metrics (PNG figure + Markdown on stdout).
@@ -29,6 +34,8 @@ pub enum Command {
 pub fn main() -> i32 {
     let cli = Cli::parse();
     let result: crate::Result<()> = match cli.command {
+        Command::Simulate(a) => simulate::run(a),
+        Command::WorldPng(a) => world_png::run(a),
         Command::IrTable(a) => ir_table::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Umbmark(a) => umbmark::run(a),

@@ -4,7 +4,10 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use crate::odometry::{Calibration, RecalibrationPolicy};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::odometry::{umbmark, Calibration, RecalibrationPolicy, UmbmarkConfig};
 use crate::robot::simulator::{coverage, simulate, SimConfig, SimSummary};
 use crate::robot::wheels::WheelParams;
 use crate::robot::IrModel;
@@ -81,7 +84,7 @@ impl RunArgs {
         if self.nominal_odometry {
             return Ok(Calibration::nominal());
         }
-        Ok(crate::odometry::umbmark::calibrate(wheels, self.seed))
+        umbmark_calibration(wheels, self.seed)
     }
 
     /// The simulation configuration.
@@ -129,7 +132,7 @@ pub fn summary_line(world: &World, s: &SimSummary) -> String {
 /// The same run (same true path: the odometry does not steer) with nominal odometry,
 /// UMBmark-corrected odometry, and corrected odometry plus periodic correction.
 pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Result<String> {
-    let umb = crate::odometry::umbmark::calibrate(&cfg.wheels, cfg.seed);
+    let umb = umbmark_calibration(&cfg.wheels, cfg.seed)?;
     let policy = cfg
         .recalibration
         .unwrap_or_else(|| RecalibrationPolicy::with_threshold_mm(crate::odometry::DEFAULT_RECALIBRATE_MM));
@@ -153,6 +156,13 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
     }
     out.pop();
     Ok(out)
+}
+
+/// UMBmark in the simulator with the default experiment, seeded from the run's seed.
+pub fn umbmark_calibration(wheels: &WheelParams, seed: u64) -> Result<Calibration> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x554d_424d_4152_4b00);
+    let report = umbmark(wheels, &Calibration::nominal(), &UmbmarkConfig::default(), &mut rng)?;
+    Ok(report.calibration)
 }
 
 pub fn run(a: Args) -> Result<()> {

@@ -6,7 +6,7 @@ pub mod khepera;
 pub mod calibration_rig;
 pub mod braitenberg;
 pub mod pose;
-// pub mod simulator; (waits for the odometry API)
+pub mod simulator;
 pub mod wheels;
 
 pub use ir_sensor::IrModel;

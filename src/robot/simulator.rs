@@ -47,7 +47,7 @@ impl Default for SimConfig {
             steps_per_stop: 10,
             seed: 1,
             wheels: WheelParams::default(),
-            calibration: Calibration::identity(),
+            calibration: Calibration::nominal(),
             recalibration: Some(RecalibrationPolicy::default()),
             explore: ExploreParams::default(),
             collision_substeps: 8,
@@ -76,7 +76,10 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut explorer = Explorer::new(cfg.explore);
     let mut truth = world.start;
-    let mut odo = Odometry::new(world.start, cfg.calibration);
+    let mut odo = Odometry::new(cfg.calibration, world.start);
+    // Placement errors of the pose corrections draw from their own stream, so the true
+    // path does not depend on the odometry configuration.
+    let mut place_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9e37_79b9_7f4a_7c15);
     let mut stops = Vec::with_capacity(cfg.stops);
     let mut summary = SimSummary {
         path: vec![truth],
@@ -93,22 +96,21 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
             let (pose, dl, dr, bumped) = move_with_collisions(world, &cfg.wheels, truth, cl, cr, cfg.collision_substeps, &mut rng);
             truth = pose;
             summary.path.push(truth);
-            odo.update(dl, dr);
+            odo.step(dl, dr);
             if bumped {
                 bumps += 1;
                 explorer.bumped(&mut rng);
             }
             if let Some(policy) = &cfg.recalibration {
-                if policy.is_due(odo.travel()) {
-                    let c = policy.correct(&mut odo, truth, &mut rng);
+                if let Some(c) = policy.check(&mut odo, truth, &mut place_rng) {
                     calibrated = true;
-                    correction = Some(c);
+                    correction = Some(c.delta_file());
                     summary.calibrations += 1;
                 }
             }
         }
         let (readings, sensors) = ir.read_stop(world, truth, &mut rng);
-        let est = odo.pose();
+        let est = odo.pose;
         err_mm += est.distance(truth);
         err_deg += est.heading_error(truth).to_degrees();
         summary.bumps += bumps as usize;

@@ -1,0 +1,92 @@
+//! The simulator: safe paths, coverage, determinism, odometry variants.
+
+use std::path::Path;
+
+use gridfuse::odometry::{Calibration, RecalibrationPolicy};
+use gridfuse::robot::simulator::{coverage, simulate, SimConfig};
+use gridfuse::robot::IrModel;
+use gridfuse::world::World;
+
+fn four_boxes() -> World {
+    World::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/worlds/four_boxes.toml"))).unwrap()
+}
+
+fn log_bytes(world: &World, cfg: &SimConfig) -> Vec<u8> {
+    let (log, _) = simulate(world, &IrModel::default(), cfg);
+    let mut v = Vec::new();
+    log.write_to(&mut v).unwrap();
+    v
+}
+
+#[test]
+fn thousand_stops_stay_clear_and_cover_the_arena() {
+    let world = four_boxes();
+    let cfg = SimConfig { seed: 3, ..SimConfig::default() };
+    let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
+    assert_eq!(log.stops.len(), 1000);
+    for p in &summary.path {
+        assert!(world.disc_fits(p.x, p.y, 29.0), "body overlaps an obstacle at {p:?}");
+    }
+    let (visited, free) = coverage(&world, &summary.path, 50.0);
+    let share = visited as f64 / free as f64;
+    assert!(share >= 0.70, "coverage {share:.3} ({visited} of {free})");
+}
+
+#[test]
+fn passage_world_is_explored_through_the_gap() {
+    let world = World::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/worlds/passage.toml"))).unwrap();
+    let (_, summary) = simulate(&world, &IrModel::default(), &SimConfig { seed: 5, ..SimConfig::default() });
+    for p in &summary.path {
+        assert!(world.disc_fits(p.x, p.y, 29.0));
+    }
+    // Both halves of the split arena are reached.
+    assert!(summary.path.iter().any(|p| p.y < 400.0) && summary.path.iter().any(|p| p.y > 440.0));
+}
+
+#[test]
+fn same_seed_same_bytes_different_seed_differs() {
+    let world = four_boxes();
+    let cfg = SimConfig { stops: 200, seed: 42, ..SimConfig::default() };
+    let a = log_bytes(&world, &cfg);
+    let b = log_bytes(&world, &cfg);
+    assert_eq!(a, b);
+    let c = log_bytes(&world, &SimConfig { seed: 43, ..cfg });
+    assert_ne!(a, c);
+}
+
+#[test]
+fn pose_error_falls_with_umbmark_and_periodic_correction() {
+    let world = four_boxes();
+    let ir = IrModel::default();
+    let base = SimConfig { seed: 9, ..SimConfig::default() };
+    let cal = gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
+    let run = |calibration: Calibration, recalibration: Option<RecalibrationPolicy>| {
+        simulate(&world, &ir, &SimConfig { calibration, recalibration, ..base.clone() }).1
+    };
+    let nominal = run(Calibration::nominal(), None);
+    let corrected = run(cal, None);
+    let periodic = run(cal, Some(RecalibrationPolicy::with_threshold_mm(500.0)));
+    // The odometry does not steer: all three share one true path.
+    assert_eq!(nominal.path, periodic.path);
+    assert!(nominal.mean_pose_error_mm > corrected.mean_pose_error_mm, "{} vs {}", nominal.mean_pose_error_mm, corrected.mean_pose_error_mm);
+    assert!(corrected.mean_pose_error_mm > periodic.mean_pose_error_mm, "{} vs {}", corrected.mean_pose_error_mm, periodic.mean_pose_error_mm);
+    assert!(nominal.mean_heading_error_deg > corrected.mean_heading_error_deg);
+    assert!(corrected.mean_heading_error_deg > periodic.mean_heading_error_deg);
+}
+
+#[test]
+fn smaller_recalibration_threshold_calibrates_more_and_errs_less() {
+    let world = four_boxes();
+    let ir = IrModel::default();
+    let base = SimConfig { seed: 4, stops: 500, ..SimConfig::default() };
+    let run = |t: f64| simulate(&world, &ir, &SimConfig { recalibration: Some(RecalibrationPolicy::with_threshold_mm(t)), ..base.clone() }).1;
+    let small = run(200.0);
+    let large = run(1500.0);
+    assert!(small.calibrations > large.calibrations, "{} vs {}", small.calibrations, large.calibrations);
+    assert!(small.mean_pose_error_mm < large.mean_pose_error_mm, "{} vs {}", small.mean_pose_error_mm, large.mean_pose_error_mm);
+    // The log marks the calibrated stops.
+    let (log, s) = simulate(&world, &ir, &SimConfig { recalibration: Some(RecalibrationPolicy::with_threshold_mm(200.0)), ..base.clone() });
+    let marked = log.stops.iter().filter(|st| st.calibrated).count();
+    assert!(marked > 0 && marked <= s.calibrations);
+    assert!(log.stops.iter().filter(|st| st.calibrated).all(|st| st.correction.is_some()));
+}
