@@ -16,6 +16,7 @@ pub mod gpu;
 pub mod ism;
 pub mod odometry;
 pub mod output;
+pub mod pipeline;
 pub mod robot;
 pub mod runlog;
 pub mod world;

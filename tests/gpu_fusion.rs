@@ -66,11 +66,22 @@ fn assert_close(what: &str, d: &Diff) {
     );
     assert!(d.max <= 1e-3, "{what}: max |Δp| = {} > 1e-3", d.max);
     assert!(d.mean <= 1e-5, "{what}: mean |Δp| = {} > 1e-5", d.mean);
-    assert!(d.agree >= 0.9999, "{what}: decisions agree on {} < 99.99%", d.agree);
+    assert!(
+        d.agree >= 0.9999,
+        "{what}: decisions agree on {} < 99.99%",
+        d.agree
+    );
 }
 
 fn params(rule: FusionRule, prior: PriorMode, clamp: bool) -> FusionParams {
-    FusionParams::new(rule, prior, P0, FUSION_EPS, clamp.then_some(CLAMP), ISM_RADIUS_MM)
+    FusionParams::new(
+        rule,
+        prior,
+        P0,
+        FUSION_EPS,
+        clamp.then_some(CLAMP),
+        ISM_RADIUS_MM,
+    )
 }
 
 /// Fuses `stops` into copies of `start` on both paths and compares.
@@ -99,7 +110,9 @@ fn mapper(ctx: &GpuContext) -> GpuMapper {
 /// prior, without the belief clamp.
 #[test]
 fn whole_maps_every_rule_and_prior() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(2024);
     let net = gpu_support::random_network(&mut rng);
@@ -108,7 +121,14 @@ fn whole_maps_every_rule_and_prior() {
     for rule in FusionRule::all(2.0) {
         for prior in [PriorMode::Model, PriorMode::None] {
             let p = params(rule, prior, false);
-            check(&format!("{rule} prior {prior:?}"), &mut m, &start, &net, &p, &stops);
+            check(
+                &format!("{rule} prior {prior:?}"),
+                &mut m,
+                &start,
+                &net,
+                &p,
+                &stops,
+            );
         }
     }
 }
@@ -116,7 +136,9 @@ fn whole_maps_every_rule_and_prior() {
 /// The same with the belief clamp, where the order of the stops matters per cell.
 #[test]
 fn whole_maps_every_rule_and_prior_with_belief_clamp() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(2025);
     let net = gpu_support::random_network(&mut rng);
@@ -125,7 +147,14 @@ fn whole_maps_every_rule_and_prior_with_belief_clamp() {
     for rule in FusionRule::all(2.0) {
         for prior in [PriorMode::Model, PriorMode::None] {
             let p = params(rule, prior, true);
-            check(&format!("{rule} prior {prior:?} clamped"), &mut m, &start, &net, &p, &stops);
+            check(
+                &format!("{rule} prior {prior:?} clamped"),
+                &mut m,
+                &start,
+                &net,
+                &p,
+                &stops,
+            );
         }
     }
 }
@@ -134,7 +163,9 @@ fn whole_maps_every_rule_and_prior_with_belief_clamp() {
 /// map on both paths, and the GPU still equals the CPU.
 #[test]
 fn belief_clamp_follows_log_order() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(99);
     let net = gpu_support::random_network(&mut rng);
@@ -154,7 +185,10 @@ fn belief_clamp_follows_log_order() {
         .zip(&rev_gpu.sum)
         .filter(|(a, b)| (*a - *b).abs() > 1e-3)
         .count();
-    assert!(changed > 1000, "order should matter with the clamp ({changed} cells differ)");
+    assert!(
+        changed > 1000,
+        "order should matter with the clamp ({changed} cells differ)"
+    );
     check("clamped, forward", &mut m, &start, &net, &p, &stops);
     check("clamped, reversed", &mut m, &start, &net, &p, &rev);
 }
@@ -162,7 +196,9 @@ fn belief_clamp_follows_log_order() {
 /// Splitting the stops into several submits changes nothing, clamp included.
 #[test]
 fn many_small_batches_equal_one() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let net = gpu_support::random_network(&mut rng);
     let stops = gpu_support::random_stops(&mut rng, 120, 300.0, 250.0, 20.0);
@@ -185,7 +221,9 @@ fn many_small_batches_equal_one() {
 /// offset origin; stops at and beyond its edges and corners.
 #[test]
 fn odd_map_size_cell_and_origin() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(77);
     let net = gpu_support::random_network(&mut rng);
@@ -204,7 +242,14 @@ fn odd_map_size_cell_and_origin() {
         let start = GlobalMap::new(cols, rows, cell, origin);
         for rule in [FusionRule::Bayes, FusionRule::PimPower { k: 0.5 }] {
             let p = params(rule, PriorMode::Model, false);
-            check(&format!("{cols}x{rows} cell {cell} {rule}"), &mut m, &start, &net, &p, &stops);
+            check(
+                &format!("{cols}x{rows} cell {cell} {rule}"),
+                &mut m,
+                &start,
+                &net,
+                &p,
+                &stops,
+            );
         }
     }
 }
@@ -212,12 +257,19 @@ fn odd_map_size_cell_and_origin() {
 /// One stop: its disc, and nothing else, changes — as on the CPU.
 #[test]
 fn one_stop() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let net = gpu_support::random_network(&mut rng);
     let start = GlobalMap::new(800, 800, 1.0, [0.0, 0.0]);
-    for (x, y) in [(400.0f32, 400.0f32), (0.0, 0.0), (800.0, 800.0), (400.5, 0.25)] {
+    for (x, y) in [
+        (400.0f32, 400.0f32),
+        (0.0, 0.0),
+        (800.0, 800.0),
+        (400.5, 0.25),
+    ] {
         let stops = [MapStop {
             x_mm: x,
             y_mm: y,
@@ -226,7 +278,14 @@ fn one_stop() {
         }];
         for rule in FusionRule::all(2.0) {
             let p = params(rule, PriorMode::Model, false);
-            check(&format!("one stop at ({x}, {y}) {rule}"), &mut m, &start, &net, &p, &stops);
+            check(
+                &format!("one stop at ({x}, {y}) {rule}"),
+                &mut m,
+                &start,
+                &net,
+                &p,
+                &stops,
+            );
         }
     }
 }
@@ -235,7 +294,9 @@ fn one_stop() {
 /// fusion on top of a CPU-made map continues it like the CPU.
 #[test]
 fn zero_stops_and_continuing_a_map() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(8);
     let net = gpu_support::random_network(&mut rng);
@@ -244,16 +305,30 @@ fn zero_stops_and_continuing_a_map() {
     let mut start = GlobalMap::new(400, 300, 1.0, [0.0, 0.0]);
     fuse_stops(&mut start, &net, &p, &stops[..100]);
     let mut same = start.clone();
-    let stats = m.fuse(&mut same, &net, &p, &[]).expect("GPU fusion of nothing");
+    let stats = m
+        .fuse(&mut same, &net, &p, &[])
+        .expect("GPU fusion of nothing");
     assert_eq!(stats.cell_updates, 0);
-    assert_eq!(same.sum, start.sum, "zero stops must leave the map as it was");
-    check("continuing a CPU map", &mut m, &start, &net, &p, &stops[100..]);
+    assert_eq!(
+        same.sum, start.sum,
+        "zero stops must leave the map as it was"
+    );
+    check(
+        "continuing a CPU map",
+        &mut m,
+        &start,
+        &net,
+        &p,
+        &stops[100..],
+    );
 }
 
 /// Inputs the GPU cannot reproduce the CPU on are refused with an error.
 #[test]
 fn non_finite_stop_is_refused() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut m = mapper(ctx);
     let mut rng = ChaCha8Rng::seed_from_u64(4);
     let net = gpu_support::random_network(&mut rng);
@@ -265,6 +340,8 @@ fn non_finite_stop_is_refused() {
         theta_rad: 0.0,
         sensors: [0.0; 8],
     }];
-    let e = m.fuse(&mut map, &net, &p, &bad).expect_err("NaN pose refused");
+    let e = m
+        .fuse(&mut map, &net, &p, &bad)
+        .expect_err("NaN pose refused");
     assert!(e.to_string().contains("stop 0"), "{e}");
 }

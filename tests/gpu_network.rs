@@ -11,7 +11,9 @@ use rand_chacha::ChaCha8Rng;
 
 #[test]
 fn network_kernel_matches_cpu() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut ism = GpuIsm::new(ctx).expect("network pipeline");
     let mut worst = 0.0f32;
     for seed in 0..8u64 {
@@ -24,7 +26,11 @@ fn network_kernel_matches_cpu() {
             // The stop's own position (ρ = 0), points on and inside the circle, and beyond.
             points.push((si, [s.x_mm, s.y_mm]));
             for _ in 0..400 {
-                let rho = if rng.gen_bool(0.1) { r } else { rng.gen_range(0.0..1.2 * r) };
+                let rho = if rng.gen_bool(0.1) {
+                    r
+                } else {
+                    rng.gen_range(0.0..1.2 * r)
+                };
                 let a = rng.gen_range(-std::f32::consts::PI..std::f32::consts::PI);
                 points.push((si, [s.x_mm + rho * a.cos(), s.y_mm + rho * a.sin()]));
             }
@@ -49,12 +55,19 @@ fn network_kernel_matches_cpu() {
 
 #[test]
 fn network_kernel_with_no_points_returns_nothing() {
-    let Some(ctx) = gpu_support::gpu() else { return };
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
     let mut ism = GpuIsm::new(ctx).expect("network pipeline");
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let net = gpu_support::random_network(&mut rng);
-    let got = ism.eval(&net, ISM_RADIUS_MM, &[], &[]).expect("empty evaluation");
+    let got = ism
+        .eval(&net, ISM_RADIUS_MM, &[], &[])
+        .expect("empty evaluation");
     assert!(got.is_empty());
     let err = ism.eval(&net, ISM_RADIUS_MM, &[], &[(0, [0.0, 0.0])]);
-    assert!(err.is_err(), "a point naming a missing stop must be refused");
+    assert!(
+        err.is_err(),
+        "a point naming a missing stop must be refused"
+    );
 }

@@ -74,7 +74,11 @@ fn every_shader_file_is_compiled() {
         .collect();
     let mut n = 0;
     for entry in std::fs::read_dir(&dir).expect("shaders/ readable") {
-        let name = entry.expect("dir entry").file_name().to_string_lossy().into_owned();
+        let name = entry
+            .expect("dir entry")
+            .file_name()
+            .to_string_lossy()
+            .into_owned();
         if name.ends_with(".wgsl") {
             n += 1;
             let path = format!("shaders/{name}");
@@ -170,7 +174,11 @@ fn struct_layouts_match_rust() {
                 .iter()
                 .find(|(_, t)| t.name.as_deref() == Some(want.wgsl_name))
             else {
-                errors.push(format!("{}: struct {} missing", k.file_name(), want.wgsl_name));
+                errors.push(format!(
+                    "{}: struct {} missing",
+                    k.file_name(),
+                    want.wgsl_name
+                ));
                 continue;
             };
             let naga::TypeInner::Struct { members, span } = &ty.inner else {
@@ -187,8 +195,11 @@ fn struct_layouts_match_rust() {
                 .iter()
                 .map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize))
                 .collect();
-            let expect: Vec<(String, usize)> =
-                want.members.iter().map(|(n, o)| (n.to_string(), *o)).collect();
+            let expect: Vec<(String, usize)> = want
+                .members
+                .iter()
+                .map(|(n, o)| (n.to_string(), *o))
+                .collect();
             if got != expect {
                 errors.push(format!(
                     "{}: WGSL members {got:?}\n    != Rust {expect:?}",
@@ -197,7 +208,11 @@ fn struct_layouts_match_rust() {
             }
         }
     }
-    assert!(errors.is_empty(), "layout mismatches:\n{}", errors.join("\n"));
+    assert!(
+        errors.is_empty(),
+        "layout mismatches:\n{}",
+        errors.join("\n")
+    );
 }
 
 /// Constants come from Rust: the WGSL files themselves never restate them.
@@ -205,8 +220,17 @@ fn struct_layouts_match_rust() {
 fn shader_files_do_not_restate_shared_constants() {
     for k in Kernel::ALL {
         for (name, text) in kernel_parts(k).into_iter().skip(1) {
-            for c in ["const ISM_HIDDEN", "const TILE_W", "const TILE_H", "const PI", "const RULE_"] {
-                assert!(!text.contains(c), "{name} restates `{c}` (it comes from the prelude)");
+            for c in [
+                "const ISM_HIDDEN",
+                "const TILE_W",
+                "const TILE_H",
+                "const PI",
+                "const RULE_",
+            ] {
+                assert!(
+                    !text.contains(c),
+                    "{name} restates `{c}` (it comes from the prelude)"
+                );
             }
         }
     }

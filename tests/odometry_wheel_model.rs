@@ -43,7 +43,10 @@ fn hand_worked_steps_agree_in_both_conventions() {
     ];
     let mut ours = Pose::default();
     let mut paper = PaperPose::from_pose(ours);
-    assert!((paper.theta - std::f64::consts::FRAC_PI_2).abs() < 1e-15, "θ = 0 is θ_paper = 90°");
+    assert!(
+        (paper.theta - std::f64::consts::FRAC_PI_2).abs() < 1e-15,
+        "θ = 0 is θ_paper = 90°"
+    );
     for ((dl, dr), (x, y, th)) in steps {
         ours = odometry_step(ours, dl, dr, &cal);
         paper = paper_step(paper, dl, dr, &cal);
@@ -70,7 +73,10 @@ fn hand_worked_corrected_step() {
 #[test]
 fn long_random_sequence_agrees_in_both_conventions() {
     let mut rng = ChaCha8Rng::seed_from_u64(42);
-    for cal in [Calibration::nominal(), Calibration::new(0.99, 1.03).unwrap()] {
+    for cal in [
+        Calibration::nominal(),
+        Calibration::new(0.99, 1.03).unwrap(),
+    ] {
         let start = Pose::new(400.0, 300.0, -2.5);
         let mut ours = start;
         let mut paper = PaperPose::from_pose(start);
@@ -92,7 +98,11 @@ fn long_random_sequence_agrees_in_both_conventions() {
 fn exact_calibration_inverts_the_wheel_errors() {
     // Straight steps and turns on the spot: corrections (4)–(6) with the true E_d, E_b
     // give exactly the true motion (no slip), the nominal model does not.
-    let wheels = WheelParams { ed: 1.02, eb: 0.97, slip: 0.0 };
+    let wheels = WheelParams {
+        ed: 1.02,
+        eb: 0.97,
+        slip: 0.0,
+    };
     let exact = Calibration::new(wheels.ed, wheels.eb).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut pick = ChaCha8Rng::seed_from_u64(6);
@@ -109,7 +119,11 @@ fn exact_calibration_inverts_the_wheel_errors() {
     // The heading is exact. Turning on the spot with unequal wheels also creeps forward
     // (≈ 0.05 mm per 60-count step at E_d = 1.02) along an arc the Euler form (1)–(2)
     // points up to Δθ/2 off, a few µm per step: ~0.4 mm after these ~1500 turn steps.
-    assert!(good.pose.distance(truth) < 1.0, "{:?} vs {truth:?}", good.pose);
+    assert!(
+        good.pose.distance(truth) < 1.0,
+        "{:?} vs {truth:?}",
+        good.pose
+    );
     assert!(good.pose.heading_error(truth) < 1e-9);
     assert!(nominal.pose.distance(truth) > 100.0);
 }

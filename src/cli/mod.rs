@@ -2,8 +2,15 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod bench;
 pub mod compare;
+pub mod fuse;
 pub mod ir_table;
+pub mod ism_eval;
+pub mod local_maps;
+pub mod train;
+pub mod map;
+pub mod map_args;
 pub mod umbmark;
 pub mod simulate;
 pub mod world_png;
@@ -18,6 +25,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Simulate a run and map it: the main job.
+    Map(map::Args),
+    /// Map a recorded run log (simulated or from a real robot).
+    Fuse(fuse::Args),
     /// Explore a world and record a run log (JSON Lines).
     Simulate(simulate::Args),
     /// Render a world's ground truth as a PNG.
@@ -28,17 +39,31 @@ pub enum Command {
     Compare(compare::Args),
     /// UMBmark on simulated wheels: estimate E_d, E_b; E_max,syst before/after.
     Umbmark(umbmark::Args),
+    /// Trains the 12-10-1 inverse sensor model online (paper §V); writes the model JSON and its MSE curve.
+    Train(train::Args),
+    /// Held-out MSE and accuracy of an inverse sensor model at random poses of a world.
+    IsmEval(ism_eval::Args),
+    /// The network's local maps: Fig. 7 (beside the true local world) or Fig. 5 (--sensors).
+    LocalMaps(local_maps::Args),
+    /// The paper's mapping workload on the GPU and the CPU: cell updates per second.
+    Bench(bench::Args),
 }
 
 /// Runs the command line; returns the process exit code.
 pub fn main() -> i32 {
     let cli = Cli::parse();
     let result: crate::Result<()> = match cli.command {
+        Command::Map(a) => map::run(a),
+        Command::Fuse(a) => fuse::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::WorldPng(a) => world_png::run(a),
         Command::IrTable(a) => ir_table::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Umbmark(a) => umbmark::run(a),
+        Command::Train(a) => train::run(a),
+        Command::IsmEval(a) => ism_eval::run(a),
+        Command::LocalMaps(a) => local_maps::run(a),
+        Command::Bench(a) => bench::run(a),
     };
     match result {
         Ok(()) => 0,

@@ -17,9 +17,10 @@ use crate::{Error, Result};
 /// Options shared by `simulate` and `map`: the world, the run and the odometry.
 #[derive(Debug, Clone, ClapArgs)]
 pub struct RunArgs {
-    /// World file (TOML).
+    /// World file (TOML), or builtin:NAME (four_boxes, training, passage);
+    /// default: the built-in four_boxes.
     #[arg(long)]
-    pub world: PathBuf,
+    pub world: Option<PathBuf>,
     /// Stops (local maps) to record.
     #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
     pub stops: usize,
@@ -166,7 +167,7 @@ pub fn umbmark_calibration(wheels: &WheelParams, seed: u64) -> Result<Calibratio
 }
 
 pub fn run(a: Args) -> Result<()> {
-    let world = World::load(&a.run.world)?;
+    let world = World::load_or_builtin(a.run.world.as_deref())?;
     let cfg = a.run.config()?;
     let ir = IrModel::default();
     let (log, summary) = simulate(&world, &ir, &cfg);

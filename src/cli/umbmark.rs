@@ -107,7 +107,9 @@ pub fn run(a: Args) -> Result<()> {
         report.emax_before_mm / report.emax_after_mm
     );
     if let Some(out) = &a.out {
-        report.calibration_file(Some(&wheels), Some(a.seed)).save(out)?;
+        report
+            .calibration_file(Some(&wheels), Some(a.seed))
+            .save(out)?;
         println!("wrote {}", out.display());
     }
     if a.json {

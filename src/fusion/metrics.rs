@@ -34,7 +34,7 @@ pub struct MapMetrics {
     /// Martin–Moravec score: Σ (p − g)² over the cells where p or g is not ½
     /// (lower is better; a sum, so it grows with the observed area).
     pub martin_moravec: f64,
-    /// Baron's cross-correlation (E[pg] − E[p]E[g]) / (σ_p σ_g), in [−1, 1].
+    /// Baron's cross-correlation (E\[pg\] − E\[p\]E\[g\]) / (σ_p σ_g), in [−1, 1].
     pub baron_correlation: Option<f64>,
     /// Observed share of the evaluation region, in [0, 1].
     pub coverage: f64,
@@ -318,7 +318,7 @@ pub fn roc_auc(cells: &[(f64, bool)]) -> Option<f64> {
     Some((rank_sum_pos - np * (np + 1.0) / 2.0) / (np * n_neg as f64))
 }
 
-/// Baron's cross-correlation (E[pg] − E[p]E[g]) / (σ_p σ_g) with population σ,
+/// Baron's cross-correlation (E\[pg\] − E\[p\]E\[g\]) / (σ_p σ_g) with population σ,
 /// computed around the means. `None` if either σ is 0 or there are no cells.
 pub fn baron_correlation(cells: &[(f64, bool)]) -> Option<f64> {
     if cells.is_empty() {

@@ -250,10 +250,8 @@ mod tests {
                         map.origin_mm[1] + rng.gen_range(-100.0..h + 100.0),
                     ),
                     1 => {
-                        let c = map.cell_center(
-                            rng.gen_range(0..map.cols),
-                            rng.gen_range(0..map.rows),
-                        );
+                        let c =
+                            map.cell_center(rng.gen_range(0..map.cols), rng.gen_range(0..map.rows));
                         (c[0], c[1])
                     }
                     2 => (

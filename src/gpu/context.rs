@@ -37,7 +37,12 @@ fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
             let names: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
             adapters
                 .into_iter()
-                .find(|a| a.get_info().name.to_lowercase().contains(&want.to_lowercase()))
+                .find(|a| {
+                    a.get_info()
+                        .name
+                        .to_lowercase()
+                        .contains(&want.to_lowercase())
+                })
                 .ok_or_else(|| {
                     Error::NoAdapter(format!(
                         "{ADAPTER_NAME_ENV}={want:?} matches none of the adapters found: [{}]",
@@ -100,7 +105,10 @@ impl GpuContext {
             .cloned()
             .collect::<Vec<_>>()
             .join(" ");
-        format!("{} ({:?}, {:?}, {})", i.name, i.backend, i.device_type, driver)
+        format!(
+            "{} ({:?}, {:?}, {})",
+            i.name, i.backend, i.device_type, driver
+        )
     }
 
     /// Waits for a submission to finish.

@@ -9,11 +9,12 @@ use crate::gpu::binning::stop_record;
 use crate::gpu::buffers::{self, GrowBuffer};
 use crate::gpu::context::GpuContext;
 use crate::gpu::layout::{
-    overrides, EvalPoint, FuseParams, GpuStop, Kernel, NetUniform, EVAL_WORKGROUP, MAX_WORKGROUPS_PER_DIM,
+    overrides, EvalPoint, FuseParams, GpuStop, Kernel, NetUniform, EVAL_WORKGROUP,
+    MAX_WORKGROUPS_PER_DIM,
 };
 use crate::gpu::mapper::kernel_module;
-use bytemuck::Zeroable;
 use crate::ism::network::Network;
+use bytemuck::Zeroable;
 
 /// Evaluates the network on the GPU at many points; build once, reuse.
 #[derive(Debug)]
@@ -97,7 +98,11 @@ impl GpuIsm {
         stops: &[MapStop],
         points: &[(usize, [f32; 2])],
     ) -> Result<Vec<f32>> {
-        if let Some((i, (s, _))) = points.iter().enumerate().find(|(_, (s, _))| *s >= stops.len()) {
+        if let Some((i, (s, _))) = points
+            .iter()
+            .enumerate()
+            .find(|(_, (s, _))| *s >= stops.len())
+        {
             return Err(crate::Error::Usage(format!(
                 "point {i} names stop {s}, but there are {} stops",
                 stops.len()
@@ -125,7 +130,8 @@ impl GpuIsm {
             n_items: n,
             ..FuseParams::zeroed()
         };
-        ctx.queue.write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&fp));
+        ctx.queue
+            .write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&fp));
         ctx.queue.write_buffer(
             &self.net_buf,
             0,

@@ -223,7 +223,10 @@ pub fn kernel_parts(kernel: Kernel) -> Vec<(String, String)> {
     for (name, src) in SHARED_SOURCES {
         parts.push((format!("shaders/{name}"), src.to_string()));
     }
-    parts.push((format!("shaders/{}", kernel.file_name()), kernel.body().to_string()));
+    parts.push((
+        format!("shaders/{}", kernel.file_name()),
+        kernel.body().to_string(),
+    ));
     parts
 }
 
@@ -296,7 +299,9 @@ mod tests {
             .expect("fuse_update in the source");
         let (file, line) = locate_line(Kernel::Fuse, i + 1);
         assert_eq!(file, "shaders/rules.wgsl");
-        let own = include_str!("../../shaders/rules.wgsl").lines().nth(line - 1);
+        let own = include_str!("../../shaders/rules.wgsl")
+            .lines()
+            .nth(line - 1);
         assert_eq!(own, Some(src.lines().nth(i).unwrap_or_default()));
     }
 }

@@ -132,11 +132,15 @@ impl CalibrationFile {
 
     /// Parses calibration-file text; `path` is only used in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| {
-            Error::parse(path, e.line(), "(json)", format!("not valid JSON: {e}"))
-        })?;
+        let value: serde_json::Value = serde_json::from_str(text)
+            .map_err(|e| Error::parse(path, e.line(), "(json)", format!("not valid JSON: {e}")))?;
         let obj = value.as_object().ok_or_else(|| {
-            Error::parse(path, 1, "(top level)", "must be a JSON object {\"format\": …, \"ed\": …, \"eb\": …}")
+            Error::parse(
+                path,
+                1,
+                "(top level)",
+                "must be a JSON object {\"format\": …, \"ed\": …, \"eb\": …}",
+            )
         })?;
         let missing = |field: &str| {
             Error::invalid(
@@ -160,7 +164,12 @@ impl CalibrationFile {
         let number = |field: &str| -> Result<f64> {
             let v = obj.get(field).ok_or_else(|| missing(field))?;
             let x = v.as_f64().ok_or_else(|| {
-                Error::parse(path, line(field), field, format!("must be a number, found {v}"))
+                Error::parse(
+                    path,
+                    line(field),
+                    field,
+                    format!("must be a number, found {v}"),
+                )
             })?;
             if !x.is_finite() || x <= 0.0 {
                 return Err(Error::parse(

@@ -101,7 +101,8 @@ impl RecalibrationPolicy {
 
     /// The criterion for `travel`, mm: `MM_PER_COUNT·(a·T + c·R)`.
     pub fn measure_mm(&self, travel: &Travel) -> f64 {
-        MM_PER_COUNT * (self.a * travel.translation_counts as f64 + self.c * travel.rotation_counts as f64)
+        MM_PER_COUNT
+            * (self.a * travel.translation_counts as f64 + self.c * travel.rotation_counts as f64)
     }
 
     /// Whether a calibration is due: enabled and the criterion ≥ the threshold.
@@ -112,7 +113,12 @@ impl RecalibrationPolicy {
     /// Calibrates now: sets `odo`'s estimate to `truth` plus a placement error
     /// (independent normals, σ `placement_sigma_mm` per axis and `placement_sigma_rad`;
     /// always three draws from `rng`), zeroes its travel and returns what was done.
-    pub fn calibrate<R: Rng + ?Sized>(&self, odo: &mut Odometry, truth: Pose, rng: &mut R) -> PoseCorrection {
+    pub fn calibrate<R: Rng + ?Sized>(
+        &self,
+        odo: &mut Odometry,
+        truth: Pose,
+        rng: &mut R,
+    ) -> PoseCorrection {
         let ex: f64 = rng.sample(StandardNormal);
         let ey: f64 = rng.sample(StandardNormal);
         let et: f64 = rng.sample(StandardNormal);
@@ -134,7 +140,12 @@ impl RecalibrationPolicy {
 
     /// Calibrates if due (see [`RecalibrationPolicy::is_due`]); draws from `rng` only
     /// then. Call it where the robot can stop (e.g. at each sensing stop).
-    pub fn check<R: Rng + ?Sized>(&self, odo: &mut Odometry, truth: Pose, rng: &mut R) -> Option<PoseCorrection> {
+    pub fn check<R: Rng + ?Sized>(
+        &self,
+        odo: &mut Odometry,
+        truth: Pose,
+        rng: &mut R,
+    ) -> Option<PoseCorrection> {
         if self.is_due(&odo.travel) {
             Some(self.calibrate(odo, truth, rng))
         } else {
@@ -166,7 +177,9 @@ mod tests {
         let mut odo = Odometry::new(Calibration::nominal(), Pose::default());
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         odo.step(60, 60);
-        assert!(p.check(&mut odo, Pose::new(5.0, 0.0, 0.0), &mut rng).is_none());
+        assert!(p
+            .check(&mut odo, Pose::new(5.0, 0.0, 0.0), &mut rng)
+            .is_none());
         odo.step(60, 60);
         let truth = Pose::new(10.2, 0.3, 0.01);
         let c = p.check(&mut odo, truth, &mut rng).expect("due at 10 mm");

@@ -306,12 +306,31 @@ pub struct Estimate {
 impl Experiment {
     /// Runs n squares clockwise then n counter-clockwise (alternating CW, CCW, …) with
     /// calibration `cal`.
-    pub fn run<R: Rng + ?Sized>(wheels: &WheelParams, cal: &Calibration, cfg: &UmbmarkConfig, rng: &mut R) -> Self {
+    pub fn run<R: Rng + ?Sized>(
+        wheels: &WheelParams,
+        cal: &Calibration,
+        cfg: &UmbmarkConfig,
+        rng: &mut R,
+    ) -> Self {
         let mut cw = Vec::with_capacity(cfg.runs);
         let mut ccw = Vec::with_capacity(cfg.runs);
         for _ in 0..cfg.runs {
-            cw.push(drive_square(wheels, cal, Direction::Cw, cfg.side_mm, cfg.max_step_counts, rng));
-            ccw.push(drive_square(wheels, cal, Direction::Ccw, cfg.side_mm, cfg.max_step_counts, rng));
+            cw.push(drive_square(
+                wheels,
+                cal,
+                Direction::Cw,
+                cfg.side_mm,
+                cfg.max_step_counts,
+                rng,
+            ));
+            ccw.push(drive_square(
+                wheels,
+                cal,
+                Direction::Ccw,
+                cfg.side_mm,
+                cfg.max_step_counts,
+                rng,
+            ));
         }
         Experiment {
             calibration: *cal,
@@ -498,14 +517,28 @@ mod tests {
     fn ideal_wheels_close_the_square() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         for dir in [Direction::Cw, Direction::Ccw] {
-            let r = drive_square(&WheelParams::ideal(), &Calibration::nominal(), dir, 500.0, 60, &mut rng);
+            let r = drive_square(
+                &WheelParams::ideal(),
+                &Calibration::nominal(),
+                dir,
+                500.0,
+                60,
+                &mut rng,
+            );
             // The odometry closes the square to within a count; truth = odometry.
             assert!(r.odometry.distance(Pose::default()) < 0.1, "{r:?}");
             assert!(r.odometry.theta.abs() < 0.003, "{r:?}");
             let e = r.error();
-            assert!(e[0].abs() < 1e-6 && e[1].abs() < 1e-6 && e[2].abs() < 1e-9, "{e:?}");
+            assert!(
+                e[0].abs() < 1e-6 && e[1].abs() < 1e-6 && e[2].abs() < 1e-9,
+                "{e:?}"
+            );
             // 4 × 500 mm in ≤ 5 mm steps plus four turns of ≥ 8 steps.
-            assert!(r.steps >= 4 * 100 + 4 * 8 && r.steps < 4 * 100 + 4 * 20, "{}", r.steps);
+            assert!(
+                r.steps >= 4 * 100 + 4 * 8 && r.steps < 4 * 100 + 4 * 20,
+                "{}",
+                r.steps
+            );
         }
     }
 
@@ -513,14 +546,25 @@ mod tests {
     fn passes_the_square_corners_in_the_documented_order() {
         // E_b > 1 only: each turn short by α, so the CCW run ends at (β − α)(2L, −2L)
         // = α(−2L, 2L) to first order, the CW run at (β + α)(−2L, −2L) = α(−2L, −2L).
-        let w = WheelParams { ed: 1.0, eb: 1.01, slip: 0.0 };
+        let w = WheelParams {
+            ed: 1.0,
+            eb: 1.01,
+            slip: 0.0,
+        };
         let alpha = std::f64::consts::FRAC_PI_2 * (1.0 - 1.0 / 1.01);
         let l = 500.0;
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        let ccw = drive_square(&w, &Calibration::nominal(), Direction::Ccw, l, 60, &mut rng).error();
+        let ccw =
+            drive_square(&w, &Calibration::nominal(), Direction::Ccw, l, 60, &mut rng).error();
         let cw = drive_square(&w, &Calibration::nominal(), Direction::Cw, l, 60, &mut rng).error();
         let tol = 0.05 * 2.0 * l * alpha;
-        assert!((ccw[0] + 2.0 * l * alpha).abs() < tol && (ccw[1] - 2.0 * l * alpha).abs() < tol, "{ccw:?}");
-        assert!((cw[0] + 2.0 * l * alpha).abs() < tol && (cw[1] + 2.0 * l * alpha).abs() < tol, "{cw:?}");
+        assert!(
+            (ccw[0] + 2.0 * l * alpha).abs() < tol && (ccw[1] - 2.0 * l * alpha).abs() < tol,
+            "{ccw:?}"
+        );
+        assert!(
+            (cw[0] + 2.0 * l * alpha).abs() < tol && (cw[1] + 2.0 * l * alpha).abs() < tol,
+            "{cw:?}"
+        );
     }
 }

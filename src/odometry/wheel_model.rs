@@ -40,7 +40,12 @@ pub fn wheel_model_step(pose: Pose, s_l: f64, s_r: f64, b_mm: f64) -> Pose {
 /// `E_b·b` (paper (4)). With [`Calibration::nominal`] this is the plain wheel model.
 pub fn odometry_step(pose: Pose, dc_l: i32, dc_r: i32, cal: &Calibration) -> Pose {
     let (c_l, c_r) = cal.correct_counts(f64::from(dc_l), f64::from(dc_r));
-    wheel_model_step(pose, counts_to_mm(c_l), counts_to_mm(c_r), cal.wheelbase_mm())
+    wheel_model_step(
+        pose,
+        counts_to_mm(c_l),
+        counts_to_mm(c_r),
+        cal.wheelbase_mm(),
+    )
 }
 
 /// A pose in the paper's convention: x, y as ours (mm or counts, as the caller chooses),
@@ -67,7 +72,11 @@ impl PaperPose {
 
     /// To our pose: θ = π/2 − θ_paper, wrapped to (−π, π].
     pub fn to_pose(self) -> Pose {
-        Pose::new(self.x, self.y, wrap_angle(std::f64::consts::FRAC_PI_2 - self.theta))
+        Pose::new(
+            self.x,
+            self.y,
+            wrap_angle(std::f64::consts::FRAC_PI_2 - self.theta),
+        )
     }
 }
 
@@ -96,7 +105,12 @@ mod tests {
 
     #[test]
     fn straight_step_in_heading_direction() {
-        let p = odometry_step(Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2), 60, 60, &Calibration::nominal());
+        let p = odometry_step(
+            Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2),
+            60,
+            60,
+            &Calibration::nominal(),
+        );
         assert!(p.x.abs() < 1e-12 && (p.y - 5.0).abs() < 1e-12);
     }
 

@@ -112,7 +112,12 @@ impl WheelParams {
     /// counts (Δc_l, Δc_r), slip included. Always draws two standard normals from
     /// `rng` (also when slip is 0 or a count is 0), so the random stream does not
     /// depend on the path.
-    pub fn wheel_travel_mm<R: Rng + ?Sized>(&self, dc_l: i32, dc_r: i32, rng: &mut R) -> (f64, f64) {
+    pub fn wheel_travel_mm<R: Rng + ?Sized>(
+        &self,
+        dc_l: i32,
+        dc_r: i32,
+        rng: &mut R,
+    ) -> (f64, f64) {
         let n_l: f64 = rng.sample(StandardNormal);
         let n_r: f64 = rng.sample(StandardNormal);
         // A wheel never rolls backwards against its own turning: clamp the factor at 0
@@ -167,7 +172,11 @@ mod tests {
 
     #[test]
     fn factors_keep_ratio_and_mean() {
-        let w = WheelParams { ed: 1.02, eb: 1.0, slip: 0.0 };
+        let w = WheelParams {
+            ed: 1.02,
+            eb: 1.0,
+            slip: 0.0,
+        };
         assert!((w.right_factor() / w.left_factor() - 1.02).abs() < 1e-12);
         assert!((0.5 * (w.right_factor() + w.left_factor()) - 1.0).abs() < 1e-12);
     }
@@ -196,14 +205,23 @@ mod tests {
         // The same arc in 1000 small steps lands at the same place.
         let mut q = Pose::default();
         for _ in 0..1000 {
-            q = arc_step(q, (r - b / 2.0) * phi / 1000.0, (r + b / 2.0) * phi / 1000.0, b);
+            q = arc_step(
+                q,
+                (r - b / 2.0) * phi / 1000.0,
+                (r + b / 2.0) * phi / 1000.0,
+                b,
+            );
         }
         assert!(q.distance(p) < 1e-9 && (q.theta - p.theta).abs() < 1e-12);
     }
 
     #[test]
     fn larger_right_wheel_curves_left() {
-        let w = WheelParams { ed: 1.01, eb: 1.0, slip: 0.0 };
+        let w = WheelParams {
+            ed: 1.01,
+            eb: 1.0,
+            slip: 0.0,
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let mut p = Pose::default();
         for _ in 0..100 {
@@ -214,7 +232,11 @@ mod tests {
 
     #[test]
     fn wider_wheelbase_under_turns() {
-        let w = WheelParams { ed: 1.0, eb: 1.05, slip: 0.0 };
+        let w = WheelParams {
+            ed: 1.0,
+            eb: 1.05,
+            slip: 0.0,
+        };
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let p = w.step(Pose::default(), -60, 60, &mut rng);
         assert!((p.theta - 10.0 / (53.0 * 1.05)).abs() < 1e-12);
@@ -222,10 +244,16 @@ mod tests {
 
     #[test]
     fn slip_is_seeded_and_zero_mean() {
-        let w = WheelParams { ed: 1.0, eb: 1.0, slip: 0.02 };
+        let w = WheelParams {
+            ed: 1.0,
+            eb: 1.0,
+            slip: 0.02,
+        };
         let run = |seed| {
             let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            (0..4000).map(|_| w.wheel_travel_mm(60, 60, &mut rng).0).sum::<f64>()
+            (0..4000)
+                .map(|_| w.wheel_travel_mm(60, 60, &mut rng).0)
+                .sum::<f64>()
         };
         assert_eq!(run(7), run(7));
         assert_ne!(run(7), run(8));
@@ -235,9 +263,19 @@ mod tests {
 
     #[test]
     fn validate_names_bad_field() {
-        let e = WheelParams { ed: 0.0, ..WheelParams::default() }.validate().unwrap_err();
+        let e = WheelParams {
+            ed: 0.0,
+            ..WheelParams::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.to_string().contains("ed"));
-        let e = WheelParams { slip: f64::NAN, ..WheelParams::default() }.validate().unwrap_err();
+        let e = WheelParams {
+            slip: f64::NAN,
+            ..WheelParams::default()
+        }
+        .validate()
+        .unwrap_err();
         assert!(e.to_string().contains("slip"));
         assert!(WheelParams::default().validate().is_ok());
     }

@@ -264,3 +264,40 @@ impl World {
             .map(|(_, r)| *r)
     }
 }
+
+/// The worlds shipped in `fixtures/worlds/`, embedded in the binary.
+pub const BUILTIN_WORLDS: [(&str, &str); 3] = [
+    ("four_boxes", include_str!("../../fixtures/worlds/four_boxes.toml")),
+    ("training", include_str!("../../fixtures/worlds/training.toml")),
+    ("passage", include_str!("../../fixtures/worlds/passage.toml")),
+];
+
+impl World {
+    /// A shipped world by name (`four_boxes`, `training`, `passage`).
+    pub fn builtin(name: &str) -> Result<World> {
+        let (n, text) = BUILTIN_WORLDS
+            .iter()
+            .find(|(n, _)| *n == name)
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "no built-in world {name:?} (built in: {})",
+                    BUILTIN_WORLDS.map(|(n, _)| n).join(", ")
+                ))
+            })?;
+        let mut w = World::parse(text, Path::new(&format!("fixtures/worlds/{n}.toml")))?;
+        w.path = None;
+        Ok(w)
+    }
+
+    /// A world file, or a built-in world when `path` is `builtin:NAME` or absent
+    /// (`four_boxes`).
+    pub fn load_or_builtin(path: Option<&Path>) -> Result<World> {
+        match path {
+            None => World::builtin("four_boxes"),
+            Some(p) => match p.to_str().and_then(|s| s.strip_prefix("builtin:")) {
+                Some(name) => World::builtin(name),
+                None => World::load(p),
+            },
+        }
+    }
+}

@@ -85,7 +85,13 @@ pub fn random_sensors(rng: &mut ChaCha8Rng) -> [f32; N_SENSORS] {
 
 /// `n` stops over a `w_mm × h_mm` map at the origin: uniform inside (a margin of
 /// `margin_mm` beyond the edges), plus every corner and edge midpoint.
-pub fn random_stops(rng: &mut ChaCha8Rng, n: usize, w_mm: f32, h_mm: f32, margin_mm: f32) -> Vec<MapStop> {
+pub fn random_stops(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    w_mm: f32,
+    h_mm: f32,
+    margin_mm: f32,
+) -> Vec<MapStop> {
     let special = [
         (0.0, 0.0),
         (w_mm, 0.0),

@@ -1,0 +1,119 @@
+//! `gridfuse local-maps`: the paper's Fig. 7 (the network's local map beside the true
+//! local world at 10 test positions) or, with `--sensors`, Fig. 5 (the network's map for
+//! given readings; no world needed).
+
+use std::path::PathBuf;
+
+use clap::Args as ClapArgs;
+
+use crate::constants::{IR_MAX, N_SENSORS};
+use crate::ism::local_maps;
+use crate::ism::Model;
+use crate::output::png;
+use crate::robot::IrModel;
+use crate::world::World;
+use crate::{Error, Result};
+
+/// Draws local maps of the inverse sensor model.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// Model file [default: the shipped fixtures/ism_12_10_1.json].
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// World for Fig. 7 (TOML); not needed with --sensors.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Fig. 5: eight averaged readings 0..1023, comma-separated (paper sensors 1..8).
+    #[arg(long)]
+    pub sensors: Option<String>,
+    /// The figure to write (PNG; atomically).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Number of test positions (Fig. 7).
+    #[arg(long, default_value_t = 10)]
+    pub count: usize,
+    /// Seed of the test positions and their readings (Fig. 7).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Robot heading for --sensors, degrees CCW from +x (90: forward drawn up).
+    #[arg(long, default_value_t = 90.0)]
+    pub heading_deg: f64,
+    /// Pixels per mm [default: 1 for Fig. 7, 2 for Fig. 5].
+    #[arg(long)]
+    pub px_per_mm: Option<f32>,
+    /// Also print the network's output over a 5 mm robot-frame grid (forward up).
+    #[arg(long)]
+    pub ascii: bool,
+}
+
+/// Parses `--sensors`: eight numbers in 0..=1023.
+pub fn parse_sensors(s: &str) -> Result<[f32; N_SENSORS]> {
+    let vals: Vec<&str> = s.split(',').map(str::trim).collect();
+    if vals.len() != N_SENSORS {
+        return Err(Error::Usage(format!("--sensors needs {N_SENSORS} comma-separated readings, got {}", vals.len())));
+    }
+    let mut out = [0.0f32; N_SENSORS];
+    for (i, v) in vals.iter().enumerate() {
+        let x: f32 = v
+            .parse()
+            .map_err(|_| Error::Usage(format!("--sensors: reading {} is not a number: {v:?}", i + 1)))?;
+        if !(0.0..=f32::from(IR_MAX)).contains(&x) {
+            return Err(Error::Usage(format!("--sensors: reading {} must be in 0..{IR_MAX}, got {x}", i + 1)));
+        }
+        out[i] = x;
+    }
+    Ok(out)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let model = Model::load_or_default(a.model.as_deref())?;
+    if let Some(px) = a.px_per_mm {
+        if !(px.is_finite() && px > 0.0 && px <= 20.0) {
+            return Err(Error::Usage(format!("--px-per-mm must be in (0, 20], got {px}")));
+        }
+    }
+    if let Some(s) = &a.sensors {
+        let sensors = parse_sensors(s)?;
+        let theta = a.heading_deg.to_radians();
+        let img = local_maps::fig5(&model, &sensors, theta, a.px_per_mm.unwrap_or(2.0));
+        png::write_png(&a.out, &img)?;
+        if a.ascii {
+            print!("{}", local_maps::ascii_map(&model, &sensors, 5.0));
+        }
+        println!("wrote {}", a.out.display());
+        return Ok(());
+    }
+    let wp = a
+        .world
+        .as_ref()
+        .ok_or_else(|| Error::Usage("local-maps: give --world W (Fig. 7) or --sensors S (Fig. 5)".into()))?;
+    if a.count == 0 {
+        return Err(Error::Usage("--count must be at least 1".into()));
+    }
+    let world = World::load(wp)?;
+    let poses = local_maps::pick_test_poses(&world, a.count, a.seed);
+    if poses.len() < a.count {
+        return Err(Error::Usage(format!(
+            "world {:?} offers only {} test positions near obstacles (asked for {})",
+            world.name,
+            poses.len(),
+            a.count
+        )));
+    }
+    let img = local_maps::fig7(&model, &world, &poses, a.seed, a.px_per_mm.unwrap_or(1.0));
+    png::write_png(&a.out, &img)?;
+    if a.ascii {
+        // The same stops as the figure: fig7 draws readings from stream 8 in pose order.
+        let ir = IrModel::default();
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(a.seed);
+        rng.set_stream(8);
+        for (i, p) in poses.iter().enumerate() {
+            let (_, s) = ir.read_stop(&world, *p, &mut rng);
+            let f = p.to_file();
+            println!("({}) pose {:.0},{:.0},{:.0} deg; s = {:?}", (b'a' + i as u8) as char, f[0], f[1], f[2], s);
+            print!("{}", local_maps::ascii_map(&model, &s, 5.0));
+        }
+    }
+    println!("wrote {}", a.out.display());
+    Ok(())
+}

@@ -1,0 +1,77 @@
+//! `gridfuse map`: simulate a run and map it (the main job).
+
+use std::path::{Path, PathBuf};
+
+use clap::Args as ClapArgs;
+
+use crate::cli::map_args::MapArgs;
+use crate::cli::simulate::{summary_line, RunArgs};
+use crate::pipeline::map_job::{metrics_markdown, select_stops, write_outputs, RunInfo};
+use crate::pipeline::{Backend, MapJob};
+use crate::robot::simulator::simulate;
+use crate::robot::IrModel;
+use crate::runlog::RunLog;
+use crate::world::World;
+use crate::Result;
+
+/// Simulate (with UMBmark-calibrated odometry and periodic correction by default) and
+/// map; writes map.png, map.pgm/.yaml, map.npy, metrics.json and run.jsonl into --out.
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub map: MapArgs,
+    /// Output folder (written atomically: complete or not at all).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Maps a log into `out` and prints what it did. Shared by `map` and `fuse`.
+pub fn map_log(log: &RunLog, log_path: &Path, world: Option<&World>, m: &MapArgs, out: &Path) -> Result<()> {
+    let model = m.load_model()?;
+    let options = m.options(world)?;
+    let selected = select_stops(log, options.poses, options.saturation, log_path)?;
+    let mut backend = Backend::open(m.backend, m.verbose)?;
+    if m.verbose {
+        eprintln!("gridfuse: mapping {} stops on {}", selected.stops.len(), backend.describe());
+    }
+    let job = MapJob { model: &model, options: options.clone(), world };
+    let t0 = std::time::Instant::now();
+    let results = job.run(&selected.stops, &mut backend)?;
+    let secs = t0.elapsed().as_secs_f64();
+    let info = RunInfo {
+        log,
+        selected: &selected,
+        backend: backend.describe(),
+        options: &options,
+        model_source: m.model.as_ref().map_or("built-in fixtures/ism_12_10_1.json".into(), |p| p.display().to_string()),
+    };
+    write_outputs(out, &results, &info, world)?;
+    println!(
+        "fused {} of {} stops ({} skipped: saturated) into {}x{} cells of {} mm on {} in {:.2} s -> {}",
+        selected.stops.len(),
+        selected.total,
+        selected.skipped_saturated,
+        options.cols,
+        options.rows,
+        options.cell_mm,
+        backend.describe(),
+        secs,
+        out.display()
+    );
+    if world.is_some() {
+        print!("{}", metrics_markdown(&results));
+    }
+    Ok(())
+}
+
+pub fn run(a: Args) -> Result<()> {
+    let world = World::load_or_builtin(a.run.world.as_deref())?;
+    // Check the mapping options before spending time on the simulation.
+    a.map.options(Some(&world))?;
+    let cfg = a.run.config()?;
+    let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
+    println!("{}", summary_line(&world, &summary));
+    map_log(&log, Path::new("(simulated run)"), Some(&world), &a.map, &a.out)
+}

@@ -1,0 +1,167 @@
+//! `gridfuse train`: trains the 12-10-1 inverse sensor model online (paper §V) and
+//! writes the model file (DESIGN §6) with its training curve beside it.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args as ClapArgs;
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
+use crate::ism::trainer::{self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES};
+use crate::ism::training_curve;
+use crate::ism::training_set::{
+    self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
+    TRAINING_WORLD_PATH,
+};
+use crate::world::World;
+use crate::{Error, Result};
+
+/// Trains the inverse sensor model and writes `--out` (JSON), `<out>_curve.csv` and
+/// `<out>_curve.png` (or `--curve STEM`.csv/.png).
+#[derive(Debug, ClapArgs)]
+pub struct Args {
+    /// Training world (TOML) [default: fixtures/worlds/training.toml, built in].
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Training positions (CSV x_mm,y_mm,kind) [default: fixtures/training_positions.csv, built in].
+    #[arg(long)]
+    pub positions: Option<PathBuf>,
+    /// Training targets: every sampled point (truth) or only the visible ones (visible).
+    #[arg(long, default_value = "truth")]
+    pub targets: TargetMode,
+    /// Seed of readings, target points, initial weights and sample order.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Stop at the first block MSE at or below this.
+    #[arg(long, default_value_t = TARGET_MSE)]
+    pub target_mse: f64,
+    /// Stop after this many training samples at the latest.
+    #[arg(long, default_value_t = DEFAULT_MAX_SAMPLES)]
+    pub max_samples: u64,
+    /// D: an MSE over D random samples is measured every D samples.
+    #[arg(long, default_value_t = DEFAULT_BLOCK)]
+    pub block: usize,
+    /// Target points drawn per pattern.
+    #[arg(long, default_value_t = DEFAULT_POINTS_PER_PATTERN)]
+    pub points_per_pattern: usize,
+    /// Initial learning rate η0 [default: 0.5].
+    #[arg(long)]
+    pub lr0: Option<f64>,
+    /// τ of the learning rate η0/(1 + t/τ), samples [default: 2000000].
+    #[arg(long)]
+    pub lr_tau: Option<f64>,
+    /// The model file to write (JSON; atomically).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Stem of the curve files (STEM.csv, STEM.png) [default: beside --out, <out>_curve].
+    #[arg(long)]
+    pub curve: Option<PathBuf>,
+}
+
+/// The curve stem for a model path: `dir/name.json` → `dir/name_curve`.
+pub fn default_curve_stem(out: &Path) -> PathBuf {
+    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+    out.with_file_name(format!("{stem}_curve"))
+}
+
+fn with_ext(stem: &Path, ext: &str) -> PathBuf {
+    let mut s = stem.as_os_str().to_owned();
+    s.push(".");
+    s.push(ext);
+    PathBuf::from(s)
+}
+
+pub fn run(a: Args) -> Result<()> {
+    if a.block == 0 {
+        return Err(Error::Usage("--block must be at least 1".into()));
+    }
+    if a.points_per_pattern == 0 {
+        return Err(Error::Usage("--points-per-pattern must be at least 1".into()));
+    }
+    if !(a.target_mse.is_finite() && a.target_mse >= 0.0) {
+        return Err(Error::Usage(format!("--target-mse must be a number >= 0, got {}", a.target_mse)));
+    }
+    let mut cfg = TrainConfig {
+        seed: a.seed,
+        target_mse: a.target_mse,
+        max_samples: a.max_samples,
+        block: a.block,
+        ..TrainConfig::default()
+    };
+    if let Some(v) = a.lr0 {
+        cfg.lr0 = v;
+    }
+    if let Some(v) = a.lr_tau {
+        cfg.lr_tau = v;
+    }
+    if !(cfg.lr0.is_finite() && cfg.lr0 > 0.0 && cfg.lr_tau.is_finite() && cfg.lr_tau > 0.0) {
+        return Err(Error::Usage("--lr0 and --lr-tau must be positive numbers".into()));
+    }
+
+    let (world, world_label) = match &a.world {
+        Some(p) => (World::load(p)?, p.display().to_string()),
+        None => (training_set::default_world(), TRAINING_WORLD_PATH.to_string()),
+    };
+    let (positions, pos_label, pos_path) = match &a.positions {
+        Some(p) => (training_set::load_positions(p)?, p.display().to_string(), p.clone()),
+        None => (
+            training_set::default_positions(),
+            TRAINING_POSITIONS_PATH.to_string(),
+            PathBuf::from(TRAINING_POSITIONS_PATH),
+        ),
+    };
+    training_set::check_positions(&world, &positions, &pos_path)?;
+
+    let set_cfg = SetConfig {
+        seed: a.seed,
+        mode: a.targets,
+        headings: TRAINING_HEADINGS,
+        points_per_pattern: a.points_per_pattern,
+        radius_mm: ISM_RADIUS_MM,
+    };
+    let progress = if std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(cfg.max_samples);
+        pb.set_style(
+            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let start = Instant::now();
+    let prov = Provenance {
+        world: world_label,
+        positions: pos_label,
+    };
+    let (model, outcome) = trainer::train_model(&world, &positions, &prov, set_cfg, &cfg, &progress)?;
+    progress.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+
+    model.save(&a.out)?;
+    let stem = a.curve.clone().unwrap_or_else(|| default_curve_stem(&a.out));
+    let (csv, png) = (with_ext(&stem, "csv"), with_ext(&stem, "png"));
+    training_curve::write_curve_csv(&csv, &outcome.curve)?;
+    let title = format!(
+        "12-10-1 ISM, targets {}, seed {}, D = {}: block MSE {:.4} after {} samples",
+        a.targets, a.seed, cfg.block, outcome.final_block_mse, outcome.samples_trained
+    );
+    training_curve::write_curve_png(&png, &outcome.curve, cfg.target_mse, &title)?;
+
+    let reached = if outcome.reached_target { "reached" } else { "NOT reached" };
+    println!(
+        "targets {}: {} patterns, prior p0 = {:.4}; block MSE {:.4} after {} samples (target {} {reached}); training-set MSE {:.4}; {:.1} s",
+        a.targets,
+        model.trained["patterns"],
+        model.prior,
+        outcome.final_block_mse,
+        outcome.samples_trained,
+        cfg.target_mse,
+        outcome.set_mse,
+        secs
+    );
+    println!("wrote {}, {}, {}", a.out.display(), csv.display(), png.display());
+    Ok(())
+}

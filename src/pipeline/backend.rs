@@ -1,0 +1,72 @@
+//! Where the fusion runs: the CPU reference or the GPU kernels.
+
+use std::str::FromStr;
+
+use crate::fusion::{cpu_mapper, FusionParams, GlobalMap, MapStop};
+use crate::gpu::{GpuContext, GpuMapper};
+use crate::ism::Network;
+use crate::Result;
+
+/// `--backend`: `gpu`, `cpu` or `auto` (the GPU when an adapter exists, else the CPU).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BackendChoice {
+    Gpu,
+    Cpu,
+    #[default]
+    Auto,
+}
+
+impl FromStr for BackendChoice {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "gpu" => Ok(BackendChoice::Gpu),
+            "cpu" => Ok(BackendChoice::Cpu),
+            "auto" => Ok(BackendChoice::Auto),
+            o => Err(format!("unknown backend {o:?} (gpu, cpu, auto)")),
+        }
+    }
+}
+
+/// A ready backend. The GPU one holds its context, pipelines and buffers, built once.
+pub enum Backend {
+    Cpu,
+    Gpu(Box<GpuMapper>),
+}
+
+impl Backend {
+    /// Opens the chosen backend. `auto` falls back to the CPU with a one-line notice
+    /// on standard error when no adapter can be had; `gpu` fails instead.
+    pub fn open(choice: BackendChoice, verbose: bool) -> Result<Backend> {
+        match choice {
+            BackendChoice::Cpu => Ok(Backend::Cpu),
+            BackendChoice::Gpu => Ok(Backend::Gpu(Box::new(GpuMapper::new(&GpuContext::new(verbose)?)?))),
+            BackendChoice::Auto => match GpuContext::new(verbose).and_then(|c| GpuMapper::new(&c)) {
+                Ok(m) => Ok(Backend::Gpu(Box::new(m))),
+                Err(e) => {
+                    eprintln!("gridfuse: notice: {e}; mapping on the CPU");
+                    Ok(Backend::Cpu)
+                }
+            },
+        }
+    }
+
+    /// A short name for messages.
+    pub fn describe(&self) -> String {
+        match self {
+            Backend::Cpu => "cpu".into(),
+            Backend::Gpu(m) => format!("gpu ({})", m.context().adapter_description()),
+        }
+    }
+
+    /// Fuses stops (in order) into the map.
+    pub fn fuse(&mut self, map: &mut GlobalMap, net: &Network, params: &FusionParams, stops: &[MapStop]) -> Result<()> {
+        match self {
+            Backend::Cpu => {
+                cpu_mapper::fuse_stops(map, net, params, stops);
+                Ok(())
+            }
+            Backend::Gpu(m) => m.fuse(map, net, params, stops).map(|_| ()),
+        }
+    }
+}

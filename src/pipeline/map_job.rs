@@ -1,0 +1,311 @@
+//! The mapping job: from a run log to global maps, their metrics and output files.
+
+use std::path::Path;
+
+use serde_json::{json, Value};
+
+use crate::constants::IR_MAX;
+use crate::fusion::cpu_mapper::observed_mask;
+use crate::fusion::metrics::{map_metrics, MapMetrics};
+use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
+use crate::ism::model_file::Model;
+use crate::output::{figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table};
+use crate::pipeline::backend::Backend;
+use crate::runlog::RunLog;
+use crate::world::{TruthRaster, World};
+use crate::{Error, Result};
+
+/// Which pose each local map is fused at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PoseSource {
+    /// What the robot believed (`odom_pose`): the realistic case.
+    Odometry,
+    /// The simulator's true pose (`true_pose`), to separate mapping from localisation.
+    Truth,
+}
+
+/// What to do with a stop where a sensor's averaged reading is saturated (1023).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SaturationPolicy {
+    /// Skip the whole stop (paper §III-C: a saturated reading says nothing about the
+    /// distance). The default.
+    Skip,
+    /// Fuse it anyway.
+    Keep,
+}
+
+/// Mapping options, resolved from the command line.
+#[derive(Debug, Clone)]
+pub struct MapOptions {
+    /// The rules to map with, each with its prior: one, or the paper's four plus
+    /// plain-prior Bayes for `--fusion all`.
+    pub variants: Vec<(FusionRule, PriorMode)>,
+    /// Input clamp ε.
+    pub eps: f32,
+    /// Optional belief clamp (probabilities).
+    pub clamp_belief: Option<(f32, f32)>,
+    pub saturation: SaturationPolicy,
+    pub poses: PoseSource,
+    /// Cell edge, mm.
+    pub cell_mm: f32,
+    pub cols: usize,
+    pub rows: usize,
+    /// World position of the map's lower-left corner, mm.
+    pub origin_mm: [f32; 2],
+}
+
+/// The stops of a log, ready to fuse, and what was skipped.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SelectedStops {
+    pub stops: Vec<MapStop>,
+    pub skipped_saturated: usize,
+    pub total: usize,
+}
+
+/// Picks the pose and applies the saturation policy. `--poses truth` needs every stop
+/// to have a true pose (an error naming the stop otherwise).
+pub fn select_stops(log: &RunLog, poses: PoseSource, saturation: SaturationPolicy, log_path: &Path) -> Result<SelectedStops> {
+    let mut out = Vec::with_capacity(log.stops.len());
+    let mut skipped = 0;
+    for s in &log.stops {
+        if saturation == SaturationPolicy::Skip && s.sensors.iter().any(|&v| v >= IR_MAX as f32) {
+            skipped += 1;
+            continue;
+        }
+        let pose = match poses {
+            PoseSource::Odometry => s.odom_pose,
+            PoseSource::Truth => s.true_pose.ok_or_else(|| {
+                Error::invalid(log_path, format!("stop {} has no true_pose, needed by --poses truth", s.stop))
+            })?,
+        };
+        out.push(MapStop {
+            x_mm: pose.x as f32,
+            y_mm: pose.y as f32,
+            theta_rad: pose.theta as f32,
+            sensors: s.sensors,
+        });
+    }
+    Ok(SelectedStops {
+        stops: out,
+        skipped_saturated: skipped,
+        total: log.stops.len(),
+    })
+}
+
+/// Mean position (mm) and heading (degrees) error of the odometric poses, over the
+/// stops that have a true pose.
+pub fn mean_pose_error(log: &RunLog) -> Option<(f64, f64)> {
+    let with_truth: Vec<_> = log.stops.iter().filter_map(|s| s.true_pose.map(|t| (s.odom_pose, t))).collect();
+    if with_truth.is_empty() {
+        return None;
+    }
+    let n = with_truth.len() as f64;
+    Some((
+        with_truth.iter().map(|(o, t)| o.distance(*t)).sum::<f64>() / n,
+        with_truth.iter().map(|(o, t)| o.heading_error(*t).to_degrees()).sum::<f64>() / n,
+    ))
+}
+
+/// One finished map.
+#[derive(Debug, Clone)]
+pub struct MapResult {
+    /// Folder-friendly name: `bayes`, `pim-tan`, …, `bayes-plain-prior`.
+    pub label: String,
+    pub rule: FusionRule,
+    pub prior: PriorMode,
+    pub map: GlobalMap,
+    /// p = J⁻¹(S), row-major, row 0 = lowest y.
+    pub probabilities: Vec<f32>,
+    pub metrics: Option<MapMetrics>,
+}
+
+/// A configured mapping job.
+pub struct MapJob<'a> {
+    pub model: &'a Model,
+    pub options: MapOptions,
+    /// The world, for metrics (optional for real robots' logs).
+    pub world: Option<&'a World>,
+}
+
+/// A variant's label.
+pub fn variant_label(rule: FusionRule, prior: PriorMode) -> String {
+    match prior {
+        PriorMode::Model => rule.name().to_string(),
+        PriorMode::None => format!("{}-plain-prior", rule.name()),
+    }
+}
+
+impl MapJob<'_> {
+    /// Fuses the stops with every variant on `backend`.
+    pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
+        let o = &self.options;
+        let observed = {
+            let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
+            observed_mask(&probe, self.model.radius_mm, stops)
+        };
+        let truth = self.world.map(|w| {
+            TruthRaster::new(w, o.cols, o.rows, o.cell_mm as f64, [o.origin_mm[0] as f64, o.origin_mm[1] as f64])
+        });
+        let mut results = Vec::new();
+        for &(rule, prior) in &o.variants {
+            let params = FusionParams::new(rule, prior, self.model.prior, o.eps, o.clamp_belief, self.model.radius_mm);
+            let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
+            backend.fuse(&mut map, &self.model.network, &params, stops)?;
+            let probabilities = map.probabilities(rule);
+            let metrics = match (&truth, self.world) {
+                (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
+                    Some(start) => Some(map_metrics(&probabilities, &t.cells, o.cols, o.rows, start, o.cell_mm, &observed)?),
+                    None => None,
+                },
+                _ => None,
+            };
+            results.push(MapResult {
+                label: variant_label(rule, prior),
+                rule,
+                prior,
+                map,
+                probabilities,
+                metrics,
+            });
+        }
+        Ok(results)
+    }
+}
+
+/// Everything `write_outputs` records beside the maps.
+pub struct RunInfo<'a> {
+    pub log: &'a RunLog,
+    pub selected: &'a SelectedStops,
+    pub backend: String,
+    pub options: &'a MapOptions,
+    pub model_source: String,
+}
+
+fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
+    let o = info.options;
+    let mut v = json!({
+        "rule": r.rule.name(),
+        "pim_k": r.rule.k(),
+        "prior": match r.prior { PriorMode::Model => "model", PriorMode::None => "none" },
+        "backend": info.backend,
+        "model": info.model_source,
+        "poses": match o.poses { PoseSource::Odometry => "odometry", PoseSource::Truth => "truth" },
+        "cell_mm": o.cell_mm,
+        "size": [o.cols, o.rows],
+        "origin_mm": o.origin_mm,
+        "eps": o.eps,
+        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![a, b]),
+        "stops_total": info.selected.total,
+        "stops_fused": info.selected.stops.len(),
+        "stops_skipped": info.selected.skipped_saturated,
+        "saturation": match o.saturation { SaturationPolicy::Skip => "skip", SaturationPolicy::Keep => "keep" },
+    });
+    if let Some((mm, deg)) = mean_pose_error(info.log) {
+        v["mean_pose_error_mm"] = json!(mm);
+        v["mean_heading_error_deg"] = json!(deg);
+    }
+    if let Some(m) = &r.metrics {
+        if let (Value::Object(dst), Ok(Value::Object(src))) = (&mut v, serde_json::to_value(m)) {
+            dst.extend(src);
+        }
+    }
+    v
+}
+
+fn write_map_files(dir: &Path, r: &MapResult, info: &RunInfo) -> Result<()> {
+    let m = &r.map;
+    write_map_png(dir.join("map.png"), &r.probabilities, m.cols, m.rows)?;
+    write_ros_map(dir.join("map.yaml"), &r.probabilities, m.cols, m.rows, m.cell_mm, m.origin_mm)?;
+    write_npy_f32(dir.join("map.npy"), &r.probabilities, m.rows, m.cols)?;
+    let text = serde_json::to_string_pretty(&metrics_json(r, info)).expect("JSON of plain values");
+    crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())
+}
+
+/// The metrics table rows shown in figures and printed by the commands.
+pub fn metrics_table(results: &[MapResult]) -> Table {
+    let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
+    Table {
+        row_labels: ["accuracy", "ROC AUC", "IoU occ", "Brier", "coverage"].map(String::from).to_vec(),
+        cells: results
+            .iter()
+            .map(|r| match &r.metrics {
+                Some(m) => vec![f(m.accuracy), f(m.roc_auc), f(m.iou_occupied), f(m.brier), f(Some(m.coverage))],
+                None => vec!["-".into(); 5],
+            })
+            .collect(),
+    }
+}
+
+/// Markdown table of the results' metrics.
+pub fn metrics_markdown(results: &[MapResult]) -> String {
+    let t = metrics_table(results);
+    let mut s = String::from("| map |");
+    for l in &t.row_labels {
+        s.push_str(&format!(" {l} |"));
+    }
+    s.push_str("\n|---|");
+    s.push_str(&"---|".repeat(t.row_labels.len()));
+    s.push('\n');
+    for (r, cells) in results.iter().zip(&t.cells) {
+        s.push_str(&format!("| {} |", r.label));
+        for c in cells {
+            s.push_str(&format!(" {c} |"));
+        }
+        s.push('\n');
+    }
+    s
+}
+
+/// Writes the output folder atomically: with one variant its files sit in `out`;
+/// with several, one subfolder each plus `maps.png` (side by side, with the ground
+/// truth when a world is known) and `metrics.json` listing them all. The run log is
+/// copied to `out/run.jsonl`.
+pub fn write_outputs(out: &Path, results: &[MapResult], info: &RunInfo, world: Option<&World>) -> Result<()> {
+    guard_replace(out)?;
+    let dir = AtomicDir::create(out)?;
+    if results.len() == 1 {
+        write_map_files(dir.path(), &results[0], info)?;
+    } else {
+        let mut panels = Vec::new();
+        if let (Some(w), Some(first)) = (world, results.first()) {
+            let m = &first.map;
+            let t = TruthRaster::new(w, m.cols, m.rows, m.cell_mm as f64, [m.origin_mm[0] as f64, m.origin_mm[1] as f64]);
+            panels.push(Panel { label: "truth".into(), image: GreyImage::from_truth(&t.cells, m.cols, m.rows) });
+        }
+        let mut all = Vec::new();
+        for r in results {
+            let sub = dir.join(&r.label);
+            std::fs::create_dir_all(&sub).map_err(|e| Error::io(&sub, e))?;
+            write_map_files(&sub, r, info)?;
+            panels.push(Panel { label: r.label.clone(), image: GreyImage::from_map(&r.probabilities, r.map.cols, r.map.rows) });
+            all.push(metrics_json(r, info));
+        }
+        let mut table = metrics_table(results);
+        if world.is_some() {
+            table.cells.insert(0, vec![String::new(); table.row_labels.len()]);
+        }
+        figure::write_side_by_side(dir.join("maps.png"), &panels, Some(&table), None)?;
+        let text = serde_json::to_string_pretty(&json!({ "maps": all })).expect("JSON of plain values");
+        crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())?;
+    }
+    info.log.save(&dir.join("run.jsonl"))?;
+    dir.commit()?;
+    Ok(())
+}
+
+/// An existing output folder is replaced whole at commit: refuse unless it is empty
+/// or an earlier gridfuse output (it holds `run.jsonl`), so a typo cannot wipe a folder.
+fn guard_replace(out: &Path) -> Result<()> {
+    if !out.is_dir() {
+        return Ok(());
+    }
+    let empty = std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.next().is_none();
+    if empty || out.join("run.jsonl").is_file() {
+        Ok(())
+    } else {
+        Err(Error::Usage(format!(
+            "refusing to replace {}: it exists and is not a gridfuse output folder (no run.jsonl)",
+            out.display()
+        )))
+    }
+}

@@ -1,0 +1,8 @@
+//! The end-to-end jobs that tie the stages together: a run (simulated or recorded)
+//! → stops to fuse → global maps on a backend → outputs and metrics.
+
+pub mod backend;
+pub mod map_job;
+
+pub use backend::{Backend, BackendChoice};
+pub use map_job::{MapJob, MapOptions, PoseSource, SaturationPolicy};
