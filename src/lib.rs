@@ -8,6 +8,10 @@
 //! the command line. World frame: x right, y up, origin at the map's lower-left
 //! corner, heading counter-clockwise from +x. Robot frame: x forward, y left.
 
+// Loops over fixed-size arrays are indexed on purpose: the CPU reference keeps the
+// shaders' loop shape so the two read side by side (STYLE.md).
+#![allow(clippy::needless_range_loop)]
+
 pub mod cli;
 pub mod constants;
 pub mod error;

@@ -26,12 +26,17 @@ fn assert_pose(p: Pose, x: f64, y: f64, theta: f64, tol: f64) {
     );
 }
 
+/// (Δc_l, Δc_r).
+type Counts = (i32, i32);
+/// (x mm, y mm, θ rad).
+type Expected = (f64, f64, f64);
+
 #[test]
 fn hand_worked_steps_agree_in_both_conventions() {
     let cal = Calibration::nominal();
     // (Δc_l, Δc_r), and our pose after the step worked by hand (12 counts = 1 mm, b = 53 mm):
     let (c1, s1) = (1f64.cos(), 1f64.sin());
-    let steps: [((i32, i32), (f64, f64, f64)); 4] = [
+    let steps: [(Counts, Expected); 4] = [
         // 10 mm straight along +x.
         ((120, 120), (10.0, 0.0, 0.0)),
         // On the spot, 26.5 mm per wheel: Δθ = 53/53 = 1 rad counter-clockwise.

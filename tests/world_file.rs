@@ -116,7 +116,7 @@ fn raster_matches_geometry() {
     let r = TruthRaster::of_world(&w, 5.0);
     assert_eq!((r.cols, r.rows), (80, 60));
     // Row 0 is the lowest y: the wall along y = 5 is in row 0/1.
-    assert_eq!(r.cells[0 * r.cols + 40], 1);
+    assert_eq!(r.cells[40], 1);
     assert_eq!(r.cells[30 * r.cols + 10], 0);
     let (c, row) = r.cell_of([250.0, 150.0]).unwrap();
     assert_eq!(r.cells[row * r.cols + c], 1);

@@ -43,6 +43,10 @@ pub struct Args {
     /// D: an MSE over D random samples is measured every D samples.
     #[arg(long, default_value_t = DEFAULT_BLOCK)]
     pub block: usize,
+    /// Headings per position, evenly spaced from 0° (72: 5° steps, paper §V; 36 gives
+    /// the paper's stated M = 2808 patterns).
+    #[arg(long, default_value_t = TRAINING_HEADINGS)]
+    pub headings: usize,
     /// Target points drawn per pattern.
     #[arg(long, default_value_t = DEFAULT_POINTS_PER_PATTERN)]
     pub points_per_pattern: usize,
@@ -76,6 +80,9 @@ fn with_ext(stem: &Path, ext: &str) -> PathBuf {
 pub fn run(a: Args) -> Result<()> {
     if a.block == 0 {
         return Err(Error::Usage("--block must be at least 1".into()));
+    }
+    if a.headings == 0 {
+        return Err(Error::Usage("--headings must be at least 1".into()));
     }
     if a.points_per_pattern == 0 {
         return Err(Error::Usage("--points-per-pattern must be at least 1".into()));
@@ -117,7 +124,7 @@ pub fn run(a: Args) -> Result<()> {
     let set_cfg = SetConfig {
         seed: a.seed,
         mode: a.targets,
-        headings: TRAINING_HEADINGS,
+        headings: a.headings,
         points_per_pattern: a.points_per_pattern,
         radius_mm: ISM_RADIUS_MM,
     };

@@ -1,8 +1,9 @@
 //! The inverse sensor model's training set (paper §V, DESIGN §6).
 //!
 //! N = 78 positions in the training world (`fixtures/worlds/training.toml`: a 600 × 600 mm
-//! arena inside 10 mm walls, one 160 × 100 mm box), × 72 headings in 5° steps = 2808
-//! patterns. A pattern's input is the average of 10 simulated readings per sensor
+//! arena inside 10 mm walls, one 160 × 100 mm box), × 72 headings in 5° steps = 5616
+//! patterns. (The paper writes M = 360/5 × N = 2808, an arithmetic slip: 2808 = 36 × 78.
+//! We keep both stated inputs, 78 positions and 5° steps; `headings = 36` gives 2808.) A pattern's input is the average of 10 simulated readings per sensor
 //! ([`IrModel::read_stop`]); its targets are the ground-truth occupancy (1 inside a wall or
 //! obstacle, else 0) at points drawn uniformly in the local disc of radius R = 85 mm.
 //!
@@ -16,7 +17,7 @@
 //! - 20 `convex`: 5 per box corner: on the outward diagonal at 31, 48 and 66 mm from the
 //!   corner, and beside each of its two faces (35 mm out, 20 mm back from the corner);
 //! - 8 `box_side`: the middle of each box side at 34 and 55 mm;
-//! - 6 `open`: nothing within 110 mm, so that "all readings ≈ 0" is learnt as free.
+//! - 6 `open`: the nearest surface 110 mm away or more, so that "all readings ≈ 0" is learnt as free.
 //!
 //! Every position is a valid robot pose (the 29 mm body fits). Random numbers: one
 //! `ChaCha8Rng` seeded with the seed, stream 1 for the readings and stream 2 for the
@@ -152,7 +153,15 @@ const BOX: [f64; 4] = [280.0, 280.0, 440.0, 380.0];
 pub fn designed_positions() -> Vec<TrainingPosition> {
     use PositionKind::*;
     let mut out = Vec::with_capacity(TRAINING_POSITIONS);
-    let mut push = |x: f64, y: f64, kind| out.push(TrainingPosition { x_mm: x, y_mm: y, kind });
+    // Coordinates rounded to 0.001 mm, so the CSV (3 decimals) holds them exactly.
+    let r3 = |v: f64| (v * 1000.0).round() / 1000.0;
+    let mut push = |x: f64, y: f64, kind| {
+        out.push(TrainingPosition {
+            x_mm: r3(x),
+            y_mm: r3(y),
+            kind,
+        })
+    };
 
     // Straight walls: distance d from the face, spread along the wall.
     let wall_d = [31.0, 38.0, 46.0, 55.0, 66.0, 80.0];
@@ -231,7 +240,7 @@ pub fn positions_csv(positions: &[TrainingPosition], world: &World) -> String {
     s.push_str("#   concave  (20): 5 per arena corner, face offsets (31,31) (44,44) (60,60) (34,70) (70,34)\n");
     s.push_str("#   convex   (20): 5 per box corner: diagonal 31/48/66 mm; 35 mm beside each face, 20 mm back\n");
     s.push_str("#   box_side  (8): middle of each box side at 34 and 55 mm\n");
-    s.push_str("#   open      (6): nothing within 110 mm\n");
+    s.push_str("#   open      (6): the nearest surface 110 mm away or more\n");
     s.push_str("# nearest_mm: robot centre to the nearest surface (informative). Every pose fits the 29 mm body.\n");
     s.push_str("x_mm,y_mm,kind,nearest_mm\n");
     for p in positions {
@@ -390,7 +399,7 @@ pub struct Sample {
 pub struct TrainingSet {
     /// How it was built.
     pub config: SetConfig,
-    /// 78 × 72 patterns.
+    /// positions × headings patterns (78 × 72 = 5616 by default).
     pub patterns: Vec<Pattern>,
     /// All samples.
     pub samples: Vec<Sample>,

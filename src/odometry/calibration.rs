@@ -203,32 +203,15 @@ impl CalibrationFile {
         s
     }
 
-    /// Writes the file atomically (temporary file in the same folder, then rename).
+    /// Writes the file atomically ([`crate::output::atomic::write_bytes`]: a temporary
+    /// file in the same folder, fsynced, then renamed).
     /// Refuses non-finite or non-positive values, naming the field.
     pub fn save(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
         Calibration::new(self.calibration.ed, self.calibration.eb)
             .map_err(|e| Error::invalid(path, format!("refusing to write: {e}")))?;
-        write_atomic(path, self.to_json_string().as_bytes())
+        crate::output::atomic::write_bytes(path, self.to_json_string().as_bytes())
     }
-}
-
-/// Writes `bytes` to `path` via a temporary file in the same folder and a rename.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    use std::io::Write;
-    let dir = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".gridfuse-calib.")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .map_err(|e| Error::io(path, e))?;
-    tmp.write_all(bytes).map_err(|e| Error::io(path, e))?;
-    tmp.as_file().sync_all().map_err(|e| Error::io(path, e))?;
-    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
-    Ok(())
 }
 
 /// The 1-based line where `"key":` appears as a key of the top-level object, if it does

@@ -528,9 +528,11 @@ mod tests {
             // The odometry closes the square to within a count; truth = odometry.
             assert!(r.odometry.distance(Pose::default()) < 0.1, "{r:?}");
             assert!(r.odometry.theta.abs() < 0.003, "{r:?}");
+            // Truth = odometry but for the Euler form's µm-level lag on the steering
+            // steps (tiny arcs); the heading is exact.
             let e = r.error();
             assert!(
-                e[0].abs() < 1e-6 && e[1].abs() < 1e-6 && e[2].abs() < 1e-9,
+                e[0].abs() < 1e-3 && e[1].abs() < 1e-3 && e[2].abs() < 1e-9,
                 "{e:?}"
             );
             // 4 × 500 mm in ≤ 5 mm steps plus four turns of ≥ 8 steps.

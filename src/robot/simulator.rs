@@ -151,7 +151,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
     );
     header.extra.insert(
         "recalibration".into(),
-        serde_json::to_value(&cfg.recalibration).unwrap_or_default(),
+        serde_json::to_value(cfg.recalibration).unwrap_or_default(),
     );
     (RunLog { header, stops }, summary)
 }
