@@ -18,7 +18,10 @@ fn fixture_is_the_documented_rule() {
         std::fs::write(FIXTURE, &want).unwrap();
     }
     let got = std::fs::read_to_string(FIXTURE).unwrap();
-    assert_eq!(got, want, "{FIXTURE} differs from designed_positions() (GRIDFUSE_BLESS=1 rewrites it)");
+    assert_eq!(
+        got, want,
+        "{FIXTURE} differs from designed_positions() (GRIDFUSE_BLESS=1 rewrites it)"
+    );
     assert_eq!(training_set::default_positions(), designed_positions());
 }
 
@@ -43,7 +46,10 @@ fn every_position_is_a_valid_pose_and_sees_what_its_kind_says() {
             PositionKind::Wall => assert!(close.len() == 1 && close[0] < 4, "{p:?}: {close:?}"),
             // Two arena walls meet at an arena corner.
             PositionKind::Concave => {
-                assert!(close.len() == 2 && close.iter().all(|&i| i < 4), "{p:?}: {close:?}")
+                assert!(
+                    close.len() == 2 && close.iter().all(|&i| i < 4),
+                    "{p:?}: {close:?}"
+                )
             }
             // The box (shape 4) is the nearest thing at a convex corner and a box side.
             PositionKind::Convex | PositionKind::BoxSide => {
@@ -63,13 +69,17 @@ fn distances_span_the_sensor_range() {
         .collect();
     let lo = d.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = d.iter().cloned().fold(0.0, f64::max);
-    assert!(lo < 32.0 && hi > 75.0, "nearest-surface distances {lo}..{hi}");
+    assert!(
+        lo < 32.0 && hi > 75.0,
+        "nearest-surface distances {lo}..{hi}"
+    );
 }
 
 #[test]
 fn bad_positions_files_are_clear_errors() {
     let p = Path::new("bad.csv");
-    let e = training_set::parse_positions("x_mm,y_mm,kind\n1,2,wall\n3,oops,wall\n", p).unwrap_err();
+    let e =
+        training_set::parse_positions("x_mm,y_mm,kind\n1,2,wall\n3,oops,wall\n", p).unwrap_err();
     let m = e.to_string();
     assert!(m.contains("bad.csv:3") && m.contains("y_mm"), "{m}");
     let e = training_set::parse_positions("x_mm,y_mm,kind\n1,2,corner\n", p).unwrap_err();
@@ -139,7 +149,10 @@ fn visible_mode_is_the_seen_subset_of_truth() {
     // Every visible sample is a truth sample, in order.
     let mut it = truth.samples.iter();
     for v in &vis.samples {
-        assert!(it.any(|t| t == v), "visible sample {v:?} missing from truth");
+        assert!(
+            it.any(|t| t == v),
+            "visible sample {v:?} missing from truth"
+        );
     }
     // Hidden points are those whose line from the centre meets another obstacle.
     for v in vis.samples.iter().step_by(53) {

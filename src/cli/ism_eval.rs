@@ -20,7 +20,7 @@ pub struct Args {
     #[arg(long)]
     pub world: PathBuf,
     /// Number of random valid poses.
-    #[arg(long, default_value_t = 500)]
+    #[arg(long, default_value_t = 1000)]
     pub positions: usize,
     /// Points per pose, uniform in the local disc.
     #[arg(long, default_value_t = 200)]
@@ -33,6 +33,7 @@ pub struct Args {
     pub json: bool,
 }
 
+/// Runs the command.
 pub fn run(a: Args) -> Result<()> {
     let model = Model::load_or_default(a.model.as_deref())?;
     let world = World::load(&a.world)?;
@@ -43,11 +44,15 @@ pub fn run(a: Args) -> Result<()> {
     };
     let rep = evaluate(&model, &world, &cfg)?;
     if a.json {
-        let v = serde_json::to_string_pretty(&rep).map_err(|e| crate::Error::Usage(e.to_string()))?;
+        let v =
+            serde_json::to_string_pretty(&rep).map_err(|e| crate::Error::Usage(e.to_string()))?;
         println!("{v}");
         return Ok(());
     }
-    let name = a.model.as_ref().map_or_else(|| "default (fixtures/ism_12_10_1.json)".to_string(), |p| p.display().to_string());
+    let name = a.model.as_ref().map_or_else(
+        || "default (fixtures/ism_12_10_1.json)".to_string(),
+        |p| p.display().to_string(),
+    );
     println!(
         "model {name} (targets {}, prior {:.4}); world {}; {} poses × {} points, seed {}",
         model.target_mode().unwrap_or("?"),
@@ -62,11 +67,21 @@ pub fn run(a: Args) -> Result<()> {
     let row = |label: &str, s: &Scores| {
         println!(
             "| {label} | {} | {:.4} | {:.4} | {:.4} | {:.4} | {:.3} | {:.3} | {:.3} |",
-            s.points, s.mse, s.accuracy, s.prior_mse, s.occupied_share, s.mean_output_occupied, s.mean_output_free, s.recall_occupied
+            s.points,
+            s.mse,
+            s.accuracy,
+            s.prior_mse,
+            s.occupied_share,
+            s.mean_output_occupied,
+            s.mean_output_free,
+            s.recall_occupied
         )
     };
     row("all", &rep.all);
     row("visible", &rep.visible);
-    row(&format!("near ({} poses)", rep.near_poses), &rep.near_obstacles);
+    row(
+        &format!("near ({} poses)", rep.near_poses),
+        &rep.near_obstacles,
+    );
     Ok(())
 }

@@ -46,30 +46,46 @@ pub struct Args {
     pub ascii: bool,
 }
 
+/// The first line of `--ascii` output.
+const ASCII_LEGEND: &str = "network output on a 5 mm robot-frame grid, forward up, left left: \
+digit = p in tenths, # = p >= 0.95, o = body edge (29 mm), . = outside R";
+
 /// Parses `--sensors`: eight numbers in 0..=1023.
 pub fn parse_sensors(s: &str) -> Result<[f32; N_SENSORS]> {
     let vals: Vec<&str> = s.split(',').map(str::trim).collect();
     if vals.len() != N_SENSORS {
-        return Err(Error::Usage(format!("--sensors needs {N_SENSORS} comma-separated readings, got {}", vals.len())));
+        return Err(Error::Usage(format!(
+            "--sensors needs {N_SENSORS} comma-separated readings, got {}",
+            vals.len()
+        )));
     }
     let mut out = [0.0f32; N_SENSORS];
     for (i, v) in vals.iter().enumerate() {
-        let x: f32 = v
-            .parse()
-            .map_err(|_| Error::Usage(format!("--sensors: reading {} is not a number: {v:?}", i + 1)))?;
+        let x: f32 = v.parse().map_err(|_| {
+            Error::Usage(format!(
+                "--sensors: reading {} is not a number: {v:?}",
+                i + 1
+            ))
+        })?;
         if !(0.0..=f32::from(IR_MAX)).contains(&x) {
-            return Err(Error::Usage(format!("--sensors: reading {} must be in 0..{IR_MAX}, got {x}", i + 1)));
+            return Err(Error::Usage(format!(
+                "--sensors: reading {} must be in 0..{IR_MAX}, got {x}",
+                i + 1
+            )));
         }
         out[i] = x;
     }
     Ok(out)
 }
 
+/// Runs the command.
 pub fn run(a: Args) -> Result<()> {
     let model = Model::load_or_default(a.model.as_deref())?;
     if let Some(px) = a.px_per_mm {
         if !(px.is_finite() && px > 0.0 && px <= 20.0) {
-            return Err(Error::Usage(format!("--px-per-mm must be in (0, 20], got {px}")));
+            return Err(Error::Usage(format!(
+                "--px-per-mm must be in (0, 20], got {px}"
+            )));
         }
     }
     if let Some(s) = &a.sensors {
@@ -78,15 +94,15 @@ pub fn run(a: Args) -> Result<()> {
         let img = local_maps::fig5(&model, &sensors, theta, a.px_per_mm.unwrap_or(2.0));
         png::write_png(&a.out, &img)?;
         if a.ascii {
+            println!("{ASCII_LEGEND}");
             print!("{}", local_maps::ascii_map(&model, &sensors, 5.0));
         }
         println!("wrote {}", a.out.display());
         return Ok(());
     }
-    let wp = a
-        .world
-        .as_ref()
-        .ok_or_else(|| Error::Usage("local-maps: give --world W (Fig. 7) or --sensors S (Fig. 5)".into()))?;
+    let wp = a.world.as_ref().ok_or_else(|| {
+        Error::Usage("local-maps: give --world W (Fig. 7) or --sensors S (Fig. 5)".into())
+    })?;
     if a.count == 0 {
         return Err(Error::Usage("--count must be at least 1".into()));
     }
@@ -103,6 +119,7 @@ pub fn run(a: Args) -> Result<()> {
     let img = local_maps::fig7(&model, &world, &poses, a.seed, a.px_per_mm.unwrap_or(1.0));
     png::write_png(&a.out, &img)?;
     if a.ascii {
+        println!("{ASCII_LEGEND}");
         // The same stops as the figure: fig7 draws readings from stream 8 in pose order.
         let ir = IrModel::default();
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(a.seed);
@@ -110,7 +127,14 @@ pub fn run(a: Args) -> Result<()> {
         for (i, p) in poses.iter().enumerate() {
             let (_, s) = ir.read_stop(&world, *p, &mut rng);
             let f = p.to_file();
-            println!("({}) pose {:.0},{:.0},{:.0} deg; s = {:?}", (b'a' + i as u8) as char, f[0], f[1], f[2], s);
+            println!(
+                "({}) pose {:.0},{:.0},{:.0} deg; s = {:?}",
+                (b'a' + i as u8) as char,
+                f[0],
+                f[1],
+                f[2],
+                s
+            );
             print!("{}", local_maps::ascii_map(&model, &s, 5.0));
         }
     }

@@ -9,7 +9,9 @@ use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
-use crate::ism::trainer::{self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES};
+use crate::ism::trainer::{
+    self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES, DEFAULT_MIN_SAMPLES,
+};
 use crate::ism::training_curve;
 use crate::ism::training_set::{
     self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
@@ -37,6 +39,10 @@ pub struct Args {
     /// Stop at the first block MSE at or below this.
     #[arg(long, default_value_t = TARGET_MSE)]
     pub target_mse: f64,
+    /// Do not stop at the target before this many samples (a network that outputs its
+    /// prior already scores p0·(1 − p0), below 0.03 for the visible targets).
+    #[arg(long, default_value_t = DEFAULT_MIN_SAMPLES)]
+    pub min_samples: u64,
     /// Stop after this many training samples at the latest.
     #[arg(long, default_value_t = DEFAULT_MAX_SAMPLES)]
     pub max_samples: u64,
@@ -66,7 +72,10 @@ pub struct Args {
 
 /// The curve stem for a model path: `dir/name.json` → `dir/name_curve`.
 pub fn default_curve_stem(out: &Path) -> PathBuf {
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "model".into());
     out.with_file_name(format!("{stem}_curve"))
 }
 
@@ -77,6 +86,7 @@ fn with_ext(stem: &Path, ext: &str) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// Runs the command.
 pub fn run(a: Args) -> Result<()> {
     if a.block == 0 {
         return Err(Error::Usage("--block must be at least 1".into()));
@@ -85,14 +95,20 @@ pub fn run(a: Args) -> Result<()> {
         return Err(Error::Usage("--headings must be at least 1".into()));
     }
     if a.points_per_pattern == 0 {
-        return Err(Error::Usage("--points-per-pattern must be at least 1".into()));
+        return Err(Error::Usage(
+            "--points-per-pattern must be at least 1".into(),
+        ));
     }
     if !(a.target_mse.is_finite() && a.target_mse >= 0.0) {
-        return Err(Error::Usage(format!("--target-mse must be a number >= 0, got {}", a.target_mse)));
+        return Err(Error::Usage(format!(
+            "--target-mse must be a number >= 0, got {}",
+            a.target_mse
+        )));
     }
     let mut cfg = TrainConfig {
         seed: a.seed,
         target_mse: a.target_mse,
+        min_samples: a.min_samples,
         max_samples: a.max_samples,
         block: a.block,
         ..TrainConfig::default()
@@ -104,15 +120,24 @@ pub fn run(a: Args) -> Result<()> {
         cfg.lr_tau = v;
     }
     if !(cfg.lr0.is_finite() && cfg.lr0 > 0.0 && cfg.lr_tau.is_finite() && cfg.lr_tau > 0.0) {
-        return Err(Error::Usage("--lr0 and --lr-tau must be positive numbers".into()));
+        return Err(Error::Usage(
+            "--lr0 and --lr-tau must be positive numbers".into(),
+        ));
     }
 
     let (world, world_label) = match &a.world {
         Some(p) => (World::load(p)?, p.display().to_string()),
-        None => (training_set::default_world(), TRAINING_WORLD_PATH.to_string()),
+        None => (
+            training_set::default_world(),
+            TRAINING_WORLD_PATH.to_string(),
+        ),
     };
     let (positions, pos_label, pos_path) = match &a.positions {
-        Some(p) => (training_set::load_positions(p)?, p.display().to_string(), p.clone()),
+        Some(p) => (
+            training_set::load_positions(p)?,
+            p.display().to_string(),
+            p.clone(),
+        ),
         None => (
             training_set::default_positions(),
             TRAINING_POSITIONS_PATH.to_string(),
@@ -143,32 +168,53 @@ pub fn run(a: Args) -> Result<()> {
         world: world_label,
         positions: pos_label,
     };
-    let (model, outcome) = trainer::train_model(&world, &positions, &prov, set_cfg, &cfg, &progress)?;
+    let (model, outcome) =
+        trainer::train_model(&world, &positions, &prov, set_cfg, &cfg, &progress)?;
     progress.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
 
     model.save(&a.out)?;
-    let stem = a.curve.clone().unwrap_or_else(|| default_curve_stem(&a.out));
+    let stem = a
+        .curve
+        .clone()
+        .unwrap_or_else(|| default_curve_stem(&a.out));
     let (csv, png) = (with_ext(&stem, "csv"), with_ext(&stem, "png"));
     training_curve::write_curve_csv(&csv, &outcome.curve)?;
     let title = format!(
         "12-10-1 ISM, targets {}, seed {}, D = {}: block MSE {:.4} after {} samples",
         a.targets, a.seed, cfg.block, outcome.final_block_mse, outcome.samples_trained
     );
-    training_curve::write_curve_png(&png, &outcome.curve, cfg.target_mse, &title)?;
+    let p0 = f64::from(model.prior);
+    training_curve::write_curve_png(
+        &png,
+        &outcome.curve,
+        cfg.target_mse,
+        Some(p0 * (1.0 - p0)),
+        &title,
+    )?;
 
-    let reached = if outcome.reached_target { "reached" } else { "NOT reached" };
+    let reached = if outcome.reached_target {
+        "reached"
+    } else {
+        "NOT reached"
+    };
     println!(
-        "targets {}: {} patterns, prior p0 = {:.4}; block MSE {:.4} after {} samples (target {} {reached}); training-set MSE {:.4}; {:.1} s",
+        "targets {}: {} patterns, prior p0 = {:.4} (prior-only MSE {:.4}); block MSE {:.4} after {} samples (target {} {reached}); training-set MSE {:.4}; {:.1} s",
         a.targets,
         model.trained["patterns"],
         model.prior,
+        p0 * (1.0 - p0),
         outcome.final_block_mse,
         outcome.samples_trained,
         cfg.target_mse,
         outcome.set_mse,
         secs
     );
-    println!("wrote {}, {}, {}", a.out.display(), csv.display(), png.display());
+    println!(
+        "wrote {}, {}, {}",
+        a.out.display(),
+        csv.display(),
+        png.display()
+    );
     Ok(())
 }

@@ -38,7 +38,7 @@ pub struct EvalConfig {
 impl Default for EvalConfig {
     fn default() -> Self {
         EvalConfig {
-            poses: 500,
+            poses: 1000,
             points_per_pose: 200,
             seed: 1,
         }
@@ -135,7 +135,11 @@ pub struct EvalReport {
 
 /// A random pose where the robot's body fits (uniform over the world's extent, then
 /// rejected), heading uniform; `None` after `max_tries` misses.
-pub fn random_valid_pose<R: Rng + ?Sized>(world: &World, rng: &mut R, max_tries: usize) -> Option<Pose> {
+pub fn random_valid_pose<R: Rng + ?Sized>(
+    world: &World,
+    rng: &mut R,
+    max_tries: usize,
+) -> Option<Pose> {
     for _ in 0..max_tries {
         let x = rng.gen_range(0.0..world.size_mm[0]);
         let y = rng.gen_range(0.0..world.size_mm[1]);
@@ -150,7 +154,9 @@ pub fn random_valid_pose<R: Rng + ?Sized>(world: &World, rng: &mut R, max_tries:
 /// Evaluates `model` in `world` (see the module documentation).
 pub fn evaluate(model: &Model, world: &World, cfg: &EvalConfig) -> Result<EvalReport> {
     if cfg.poses == 0 || cfg.points_per_pose == 0 {
-        return Err(Error::Usage("ism-eval: need at least one pose and one point per pose".into()));
+        return Err(Error::Usage(
+            "ism-eval: need at least one pose and one point per pose".into(),
+        ));
     }
     let rng_for = |stream: u64| {
         let mut r = ChaCha8Rng::seed_from_u64(cfg.seed);
@@ -165,7 +171,10 @@ pub fn evaluate(model: &Model, world: &World, cfg: &EvalConfig) -> Result<EvalRe
     let mut near_poses = 0;
     for _ in 0..cfg.poses {
         let pose = random_valid_pose(world, &mut pose_rng, 100_000).ok_or_else(|| {
-            Error::Usage(format!("world {:?} has no room for the robot's body", world.name))
+            Error::Usage(format!(
+                "world {:?} has no room for the robot's body",
+                world.name
+            ))
         })?;
         let (_, sensors) = ir.read_stop(world, pose, &mut read_rng);
         let pre = net.stop_pre(&sensors);

@@ -35,7 +35,12 @@ fn side(radius_mm: f32, px_per_mm: f32) -> (usize, f64) {
 
 /// Draws a local map: `value(dx, dy)` gives the grey at world-frame offset (dx, dy) mm
 /// from the centre; then the outer circle and the heading line.
-fn draw_disc(radius_mm: f32, px_per_mm: f32, theta: f64, value: impl Fn(f64, f64) -> u8) -> GreyImage {
+fn draw_disc(
+    radius_mm: f32,
+    px_per_mm: f32,
+    theta: f64,
+    value: impl Fn(f64, f64) -> u8,
+) -> GreyImage {
     let (n, c) = side(radius_mm, px_per_mm);
     let s = f64::from(px_per_mm);
     let r = f64::from(radius_mm);
@@ -65,7 +70,12 @@ fn draw_disc(radius_mm: f32, px_per_mm: f32, theta: f64, value: impl Fn(f64, f64
 
 /// The network's local map for averaged readings `sensors` with the robot heading
 /// `theta` (radians, world frame).
-pub fn network_map(model: &Model, sensors: &[f32; N_SENSORS], theta: f64, px_per_mm: f32) -> GreyImage {
+pub fn network_map(
+    model: &Model,
+    sensors: &[f32; N_SENSORS],
+    theta: f64,
+    px_per_mm: f32,
+) -> GreyImage {
     let net = &model.network;
     let pre = net.stop_pre(sensors);
     let pose = Pose::new(0.0, 0.0, theta);
@@ -78,7 +88,11 @@ pub fn network_map(model: &Model, sensors: &[f32; N_SENSORS], theta: f64, px_per
 /// The true local world around `pose`: inside a wall or obstacle 0 (black), else 254.
 pub fn true_map(world: &World, pose: Pose, radius_mm: f32, px_per_mm: f32) -> GreyImage {
     draw_disc(radius_mm, px_per_mm, pose.theta, |dx, dy| {
-        probability_to_grey(if world.in_obstacle([pose.x + dx, pose.y + dy]) { 1.0 } else { 0.0 })
+        probability_to_grey(if world.in_obstacle([pose.x + dx, pose.y + dy]) {
+            1.0
+        } else {
+            0.0
+        })
     })
 }
 
@@ -94,7 +108,9 @@ pub fn pick_test_poses(world: &World, n: usize, seed: u64) -> Vec<Pose> {
     let mut tries = 0;
     while out.len() < n && tries < 2_000_000 {
         tries += 1;
-        let Some(p) = random_valid_pose(world, &mut rng, 1000) else { break };
+        let Some(p) = random_valid_pose(world, &mut rng, 1000) else {
+            break;
+        };
         let i = out.len();
         let (lo, hi) = bins[i % bins.len()];
         let d = nearest_surface_mm(world, p.x, p.y);
@@ -180,12 +196,17 @@ fn grid(title: &str, items: &[(String, GreyImage)], per_row: usize) -> GreyImage
     let margin = 8;
     let gap = 14;
     let label_h = font::text_height(1) + 4;
-    let cw = items.iter().map(|(l, im)| im.width.max(font::text_width(l, 1))).max().unwrap_or(1);
+    let cw = items
+        .iter()
+        .map(|(l, im)| im.width.max(font::text_width(l, 1)))
+        .max()
+        .unwrap_or(1);
     let ch = items.iter().map(|(_, im)| im.height).max().unwrap_or(1) + label_h;
     let cols = per_row.min(items.len()).max(1);
     let rows = items.len().div_ceil(cols).max(1);
     let title_h = font::text_height(1) + 8;
-    let width = (2 * margin + cols * cw + (cols - 1) * gap).max(2 * margin + font::text_width(title, 1));
+    let width =
+        (2 * margin + cols * cw + (cols - 1) * gap).max(2 * margin + font::text_width(title, 1));
     let height = 2 * margin + title_h + rows * ch + (rows - 1) * gap;
     let mut img = GreyImage::new(width, height, 255);
     img.draw_text(margin as i64, margin as i64, title, 1, 0);
@@ -205,8 +226,16 @@ pub fn fig5(model: &Model, sensors: &[f32; N_SENSORS], theta: f64, px_per_mm: f3
     let map = network_map(model, sensors, theta, px_per_mm);
     let s: Vec<String> = sensors.iter().map(|v| format!("{v}")).collect();
     let l1 = format!("s = [{}]", s.join(", "));
-    let l2 = format!("heading {:.0} deg, R = {} mm", theta.to_degrees(), model.radius_mm);
-    let l3 = format!("targets {}, prior {:.3}", model.target_mode().unwrap_or("?"), model.prior);
+    let l2 = format!(
+        "heading {:.0} deg, R = {} mm",
+        theta.to_degrees(),
+        model.radius_mm
+    );
+    let l3 = format!(
+        "targets {}, prior {:.3}",
+        model.target_mode().unwrap_or("?"),
+        model.prior
+    );
     let margin = 8;
     let lh = font::text_height(1) + 4;
     let w = (map.width + 2 * margin).max(2 * margin + font::text_width(&l1, 1));

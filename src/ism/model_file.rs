@@ -127,7 +127,13 @@ impl Model {
             ));
         }
 
-        let w1_rows = p.array(p.field(obj, "w1")?, "w1", "w1", ISM_HIDDEN, "rows (one per hidden unit)")?;
+        let w1_rows = p.array(
+            p.field(obj, "w1")?,
+            "w1",
+            "w1",
+            ISM_HIDDEN,
+            "rows (one per hidden unit)",
+        )?;
         let mut w1 = [[0.0f32; ISM_INPUTS]; ISM_HIDDEN];
         for (j, row) in w1_rows.iter().enumerate() {
             let name = format!("w1[{j}]");
@@ -185,7 +191,10 @@ impl Model {
             return Err(format!("radius_mm is {}: must be positive", self.radius_mm));
         }
         if !(self.prior > 0.0 && self.prior < 1.0) {
-            return Err(format!("prior is {}: must be strictly between 0 and 1", self.prior));
+            return Err(format!(
+                "prior is {}: must be strictly between 0 and 1",
+                self.prior
+            ));
         }
         if !self.trained.is_object() {
             return Err("trained must be a JSON object".into());
@@ -284,9 +293,13 @@ fn syntax_error(text: &str, path: &Path, e: &serde_json::Error) -> Error {
     let offset = offset.min(text.len());
     // The token at (or just before) the error position.
     let window_start = offset.saturating_sub(9);
-    let window = &text[floor_char(text, window_start)..ceil_char(text, (offset + 9).min(text.len()))];
+    let window =
+        &text[floor_char(text, window_start)..ceil_char(text, (offset + 9).min(text.len()))];
     let field = last_key_before(text, offset).unwrap_or_else(|| "(json)".into());
-    if ["NaN", "Infinity", "nan", "inf"].iter().any(|t| window.contains(t)) {
+    if ["NaN", "Infinity", "nan", "inf"]
+        .iter()
+        .any(|t| window.contains(t))
+    {
         return Error::parse(
             path,
             line,
@@ -319,7 +332,9 @@ fn last_key_before(text: &str, offset: usize) -> Option<String> {
     let mut base = 0;
     while let Some(q) = rest.find('"') {
         let start = base + q + 1;
-        let Some(len) = text[start..].find('"') else { break };
+        let Some(len) = text[start..].find('"') else {
+            break;
+        };
         let end = start + len;
         if end >= head.len() {
             break;
@@ -432,12 +447,22 @@ mod tests {
         let t = "{\n  \"a\": 1,\n  \"b\": [1,\n 2]\n}";
         assert_eq!(key_line(t, "b"), 3);
         assert_eq!(key_line(t, "zz"), 1);
-        assert_eq!(last_key_before(t, t.find("2]").unwrap()).as_deref(), Some("b"));
+        assert_eq!(
+            last_key_before(t, t.find("2]").unwrap()).as_deref(),
+            Some("b")
+        );
     }
 
     #[test]
     fn numbers_round_trip_exactly() {
-        for x in [0.1f32, -3.4028235e38, 1.0e-45, 0.33333334, 85.0, 1.1754942e-38] {
+        for x in [
+            0.1f32,
+            -3.4028235e38,
+            1.0e-45,
+            0.33333334,
+            85.0,
+            1.1754942e-38,
+        ] {
             let back: f64 = serde_json::from_str(&num(x)).unwrap();
             assert_eq!((back as f32).to_bits(), x.to_bits(), "{x} -> {}", num(x));
         }

@@ -7,7 +7,11 @@
 //! - Plain stochastic gradient descent, one sample at a time, in epochs over a seeded
 //!   shuffle of the training set. Learning rate η(t) = η0 / (1 + t/τ) after t samples
 //!   (we choose it: large early steps, then annealing so the block MSE settles).
-//! - Stops at the first block MSE ≤ the target (paper: 0.03) or after `max_samples`.
+//! - Stops at the first block MSE ≤ the target (paper: 0.03) once `min_samples` have been
+//!   trained, or after `max_samples`. The minimum is our addition: a network that outputs
+//!   its prior p0 everywhere scores MSE p0·(1 − p0), which is below 0.03 for the `visible`
+//!   targets (p0 ≈ 0.026), so the paper's rule alone would stop at the first block with a
+//!   network that has learnt nothing.
 //! - Initial weights uniform in ±init_scale/√fan_in; b2 starts at logit(p0) so the
 //!   network starts at its prior.
 //! - Deterministic: single-threaded, fixed order, all randomness from one seed
@@ -29,6 +33,8 @@ pub struct TrainConfig {
     pub seed: u64,
     /// Stop at the first block MSE at or below this (paper §V: 0.03).
     pub target_mse: f64,
+    /// Do not stop at the target before this many training samples.
+    pub min_samples: u64,
     /// Stop after this many training samples at the latest.
     pub max_samples: u64,
     /// D: samples per block (an MSE is measured every D training samples, over D
@@ -45,13 +51,16 @@ pub struct TrainConfig {
 /// Default D (samples per block).
 pub const DEFAULT_BLOCK: usize = 2000;
 /// Default cap on training samples.
-pub const DEFAULT_MAX_SAMPLES: u64 = 20_000_000;
+pub const DEFAULT_MAX_SAMPLES: u64 = 10_000_000;
+/// Default minimum of training samples before the target may stop training.
+pub const DEFAULT_MIN_SAMPLES: u64 = 3_000_000;
 
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
             seed: 1,
             target_mse: TARGET_MSE,
+            min_samples: DEFAULT_MIN_SAMPLES,
             max_samples: DEFAULT_MAX_SAMPLES,
             block: DEFAULT_BLOCK,
             lr0: 0.5,
@@ -232,7 +241,7 @@ pub fn train(set: &TrainingSet, cfg: &TrainConfig, progress: &ProgressBar) -> Tr
             });
             progress.set_position(t);
             progress.set_message(format!("block MSE {last:.4}"));
-            if last <= cfg.target_mse {
+            if last <= cfg.target_mse && t >= cfg.min_samples {
                 reached = true;
                 break;
             }
@@ -273,10 +282,14 @@ pub fn train_model(
     use crate::ism::training_set::{TargetMode, TrainingSet, VISIBLE_DEPTH_MM};
     let set = TrainingSet::build(world, positions, set_cfg);
     if set.samples.is_empty() {
-        return Err(crate::Error::Usage("the training set has no samples".into()));
+        return Err(crate::Error::Usage(
+            "the training set has no samples".into(),
+        ));
     }
     if cfg.block == 0 {
-        return Err(crate::Error::Usage("the block size D must be at least 1".into()));
+        return Err(crate::Error::Usage(
+            "the block size D must be at least 1".into(),
+        ));
     }
     let prior = set.occupied_share();
     if !(prior > 0.0 && prior < 1.0) {
@@ -309,6 +322,7 @@ pub fn train_model(
         "init_scale": cfg.init_scale,
         "block_d": cfg.block,
         "target_mse": cfg.target_mse,
+        "min_samples": cfg.min_samples,
         "max_samples": cfg.max_samples,
         "reached_target": out.reached_target,
         "samples_trained": out.samples_trained,

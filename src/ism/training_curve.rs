@@ -13,7 +13,10 @@ use crate::Result;
 pub fn curve_csv(curve: &[CurvePoint]) -> String {
     let mut s = String::from("samples,block_mse,learning_rate\n");
     for p in curve {
-        s.push_str(&format!("{},{:.6},{:.6}\n", p.samples, p.block_mse, p.learning_rate));
+        s.push_str(&format!(
+            "{},{:.6},{:.6}\n",
+            p.samples, p.block_mse, p.learning_rate
+        ));
     }
     s
 }
@@ -32,9 +35,17 @@ const RIGHT: usize = 20;
 const TOP: usize = 34;
 const BOTTOM: usize = 44;
 
-/// A line plot of the block MSE against training samples, with the target as a dashed
-/// line; `title` is drawn above it.
-pub fn curve_image(curve: &[CurvePoint], target_mse: f64, title: &str) -> GreyImage {
+/// A line plot of the block MSE against training samples (each block in grey, a running
+/// mean in black), with the target as a dashed line; `title` is drawn above it.
+///
+/// `baseline`, if given, is drawn as a dotted line: the MSE of a network that answers
+/// its prior p0 everywhere, p0·(1 − p0), so the curve can be read against it.
+pub fn curve_image(
+    curve: &[CurvePoint],
+    target_mse: f64,
+    baseline: Option<f64>,
+    title: &str,
+) -> GreyImage {
     let mut img = GreyImage::new(W, H, 255);
     let (pw, ph) = (W - LEFT - RIGHT, H - TOP - BOTTOM);
     let x_max = curve.last().map_or(1, |p| p.samples).max(1) as f64;
@@ -42,7 +53,7 @@ pub fn curve_image(curve: &[CurvePoint], target_mse: f64, title: &str) -> GreyIm
         .iter()
         .map(|p| p.block_mse)
         .filter(|v| v.is_finite())
-        .fold(target_mse * 1.5, f64::max);
+        .fold(target_mse.max(baseline.unwrap_or(0.0)) * 1.3, f64::max);
     let y_step = nice_step(y_top / 5.0);
     let y_max = (y_top / y_step).ceil() * y_step;
     let x_step = nice_step(x_max / 6.0);
@@ -74,8 +85,22 @@ pub fn curve_image(curve: &[CurvePoint], target_mse: f64, title: &str) -> GreyIm
         x += x_step;
     }
     // Axes.
-    line(&mut img, LEFT as i64, TOP as i64, LEFT as i64, (TOP + ph) as i64, 0);
-    line(&mut img, LEFT as i64, (TOP + ph) as i64, (LEFT + pw) as i64, (TOP + ph) as i64, 0);
+    line(
+        &mut img,
+        LEFT as i64,
+        TOP as i64,
+        LEFT as i64,
+        (TOP + ph) as i64,
+        0,
+    );
+    line(
+        &mut img,
+        LEFT as i64,
+        (TOP + ph) as i64,
+        (LEFT + pw) as i64,
+        (TOP + ph) as i64,
+        0,
+    );
     // Target, dashed.
     let ty = py(target_mse).round() as i64;
     for xx in LEFT..LEFT + pw {
@@ -84,17 +109,56 @@ pub fn curve_image(curve: &[CurvePoint], target_mse: f64, title: &str) -> GreyIm
         }
     }
     let tl = format!("target {target_mse}");
-    img.draw_text((LEFT + pw) as i64 - font::text_width(&tl, 1) as i64 - 2, ty - 11, &tl, 1, 60);
-    // The curve.
-    let mut prev: Option<(i64, i64)> = None;
-    for p in curve.iter().filter(|p| p.block_mse.is_finite()) {
-        let q = (px(p.samples as f64).round() as i64, py(p.block_mse).round() as i64);
-        match prev {
-            Some(a) => line(&mut img, a.0, a.1, q.0, q.1, 0),
-            None => img.put(q.0, q.1, 0),
+    img.draw_text(
+        (LEFT + pw) as i64 - font::text_width(&tl, 1) as i64 - 2,
+        ty - 11,
+        &tl,
+        1,
+        60,
+    );
+    if let Some(b) = baseline.filter(|b| b.is_finite() && *b <= y_max) {
+        let by = py(b).round() as i64;
+        for xx in (LEFT..LEFT + pw).step_by(3) {
+            img.put(xx as i64, by, 80);
         }
-        prev = Some(q);
+        let bl = format!("prior only {b:.4}");
+        img.draw_text(
+            (LEFT + pw) as i64 - font::text_width(&bl, 1) as i64 - 2,
+            by - 11,
+            &bl,
+            1,
+            60,
+        );
     }
+    // The curve: every block in light grey, a running mean over SMOOTH blocks in black.
+    let pts: Vec<(f64, f64)> = curve
+        .iter()
+        .filter(|p| p.block_mse.is_finite())
+        .map(|p| (p.samples as f64, p.block_mse))
+        .collect();
+    let smooth = running_mean(&pts.iter().map(|p| p.1).collect::<Vec<_>>(), SMOOTH);
+    for (ys, grey) in [
+        (pts.iter().map(|p| p.1).collect::<Vec<_>>(), 185u8),
+        (smooth, 0u8),
+    ] {
+        let mut prev: Option<(i64, i64)> = None;
+        for (p, y) in pts.iter().zip(ys) {
+            let q = (px(p.0).round() as i64, py(y).round() as i64);
+            match prev {
+                Some(a) => line(&mut img, a.0, a.1, q.0, q.1, grey),
+                None => img.put(q.0, q.1, grey),
+            }
+            prev = Some(q);
+        }
+    }
+    let legend = format!("grey: each block; black: mean of {SMOOTH} blocks");
+    img.draw_text(
+        (LEFT + pw) as i64 - font::text_width(&legend, 1) as i64 - 2,
+        TOP as i64 + 4,
+        &legend,
+        1,
+        0,
+    );
     img.draw_text(LEFT as i64, 10, title, 1, 0);
     let xl = "training samples";
     img.draw_text(
@@ -109,8 +173,29 @@ pub fn curve_image(curve: &[CurvePoint], target_mse: f64, title: &str) -> GreyIm
 }
 
 /// Writes the plot as PNG, atomically.
-pub fn write_curve_png(path: &Path, curve: &[CurvePoint], target_mse: f64, title: &str) -> Result<()> {
-    png::write_png(path, &curve_image(curve, target_mse, title))
+pub fn write_curve_png(
+    path: &Path,
+    curve: &[CurvePoint],
+    target_mse: f64,
+    baseline: Option<f64>,
+    title: &str,
+) -> Result<()> {
+    png::write_png(path, &curve_image(curve, target_mse, baseline, title))
+}
+
+/// Blocks averaged by the plot's black line.
+pub const SMOOTH: usize = 25;
+
+/// Centred running mean over `w` values (fewer at the ends).
+fn running_mean(v: &[f64], w: usize) -> Vec<f64> {
+    let half = w / 2;
+    (0..v.len())
+        .map(|i| {
+            let lo = i.saturating_sub(half);
+            let hi = (i + half + 1).min(v.len());
+            v[lo..hi].iter().sum::<f64>() / (hi - lo) as f64
+        })
+        .collect()
 }
 
 /// A 1-2-5 step at or above `raw`.
@@ -184,8 +269,16 @@ mod tests {
     #[test]
     fn csv_has_a_row_per_block() {
         let c = [
-            CurvePoint { samples: 10, block_mse: 0.2, learning_rate: 0.5 },
-            CurvePoint { samples: 20, block_mse: 0.1, learning_rate: 0.4 },
+            CurvePoint {
+                samples: 10,
+                block_mse: 0.2,
+                learning_rate: 0.5,
+            },
+            CurvePoint {
+                samples: 20,
+                block_mse: 0.1,
+                learning_rate: 0.4,
+            },
         ];
         let s = curve_csv(&c);
         assert_eq!(s.lines().count(), 3);

@@ -174,7 +174,13 @@ pub fn designed_positions() -> Vec<TrainingPosition> {
     }
 
     // Concave corners: offsets (a, b) from the two faces of each arena corner.
-    let concave = [(31.0, 31.0), (44.0, 44.0), (60.0, 60.0), (34.0, 70.0), (70.0, 34.0)];
+    let concave = [
+        (31.0, 31.0),
+        (44.0, 44.0),
+        (60.0, 60.0),
+        (34.0, 70.0),
+        (70.0, 34.0),
+    ];
     for (cx, sx) in [(ARENA_LO, 1.0), (ARENA_HI, -1.0)] {
         for (cy, sy) in [(ARENA_LO, 1.0), (ARENA_HI, -1.0)] {
             for (a, b) in concave {
@@ -245,7 +251,13 @@ pub fn positions_csv(positions: &[TrainingPosition], world: &World) -> String {
     s.push_str("x_mm,y_mm,kind,nearest_mm\n");
     for p in positions {
         let near = nearest_surface_mm(world, p.x_mm, p.y_mm);
-        s.push_str(&format!("{:.3},{:.3},{},{:.1}\n", p.x_mm, p.y_mm, p.kind.as_str(), near));
+        s.push_str(&format!(
+            "{:.3},{:.3},{},{:.1}\n",
+            p.x_mm,
+            p.y_mm,
+            p.kind.as_str(),
+            near
+        ));
     }
     s
 }
@@ -275,14 +287,26 @@ pub fn parse_positions(text: &str, path: &Path) -> Result<Vec<TrainingPosition>>
             continue;
         }
         if cols.len() < 3 {
-            return Err(Error::parse(path, line, "row", format!("expected x_mm,y_mm,kind, got {l:?}")));
+            return Err(Error::parse(
+                path,
+                line,
+                "row",
+                format!("expected x_mm,y_mm,kind, got {l:?}"),
+            ));
         }
         let num = |k: usize, field: &str| -> Result<f64> {
             cols[k]
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| Error::parse(path, line, field, format!("expected a finite number, got {:?}", cols[k])))
+                .ok_or_else(|| {
+                    Error::parse(
+                        path,
+                        line,
+                        field,
+                        format!("expected a finite number, got {:?}", cols[k]),
+                    )
+                })
         };
         let x_mm = num(0, "x_mm")?;
         let y_mm = num(1, "y_mm")?;
@@ -291,13 +315,21 @@ pub fn parse_positions(text: &str, path: &Path) -> Result<Vec<TrainingPosition>>
                 path,
                 line,
                 "kind",
-                format!("unknown kind {:?} (wall, concave, convex, box_side, open)", cols[2]),
+                format!(
+                    "unknown kind {:?} (wall, concave, convex, box_side, open)",
+                    cols[2]
+                ),
             )
         })?;
         out.push(TrainingPosition { x_mm, y_mm, kind });
     }
     if !header_seen {
-        return Err(Error::parse(path, 1, "header", "no header row x_mm,y_mm,kind"));
+        return Err(Error::parse(
+            path,
+            1,
+            "header",
+            "no header row x_mm,y_mm,kind",
+        ));
     }
     if out.is_empty() {
         return Err(Error::invalid(path, "no positions"));
@@ -418,7 +450,8 @@ impl TrainingSet {
         point_rng.set_stream(2);
         let r = f64::from(cfg.radius_mm);
         let mut patterns = Vec::with_capacity(positions.len() * cfg.headings);
-        let mut samples = Vec::with_capacity(positions.len() * cfg.headings * cfg.points_per_pattern);
+        let mut samples =
+            Vec::with_capacity(positions.len() * cfg.headings * cfg.points_per_pattern);
         let mut hidden_dropped = 0;
         for p in positions {
             for h in 0..cfg.headings {
