@@ -90,3 +90,28 @@ fn smaller_recalibration_threshold_calibrates_more_and_errs_less() {
     assert!(marked > 0 && marked <= s.calibrations);
     assert!(log.stops.iter().filter(|st| st.calibrated).all(|st| st.correction.is_some()));
 }
+
+#[test]
+fn a_step_into_a_wall_is_cut_short_and_never_overlaps() {
+    use gridfuse::robot::simulator::move_with_collisions;
+    use gridfuse::robot::wheels::WheelParams;
+    use gridfuse::robot::Pose;
+    use rand::SeedableRng;
+    let world = four_boxes();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    // Facing the right wall (inner face at x = 775), body edge 10 mm from it.
+    let mut pose = Pose::new(775.0 - 29.0 - 10.0, 400.0, 0.0);
+    let mut bumps = 0;
+    for _ in 0..20 {
+        let (p, dl, dr, bumped) = move_with_collisions(&world, &WheelParams::default(), pose, 60, 60, 8, &mut rng);
+        assert!(world.disc_fits(p.x, p.y, 29.0), "{p:?}");
+        assert!(dl <= 60 && dr <= 60);
+        if bumped {
+            bumps += 1;
+            assert!(dl < 60 || dr < 60, "a bumped step reports the counts actually turned");
+        }
+        pose = p;
+    }
+    assert!(bumps >= 15, "{bumps}");
+    assert!(pose.x > 775.0 - 29.0 - 1.5, "stopped {} mm short of the wall", 775.0 - 29.0 - pose.x);
+}
