@@ -1,5 +1,6 @@
-// The 12-10-1 network, per cell. CPU twin: src/ism/network.rs (eval_with_pre) and
-// src/ism/features.rs (position_features); the operation order follows them.
+// The 12-10-1 network, per cell. CPU twin: src/ism/network.rs and
+// src/ism/features.rs; the operation order follows them. The network function
+// itself, `ism_output`, is generated with the weights as overrides (src/gpu/layout.rs).
 
 fn sigmoid(z: f32) -> f32 {
     return 1.0 / (1.0 + exp(-z));
@@ -36,16 +37,4 @@ fn position_features(x: f32, y: f32, r_mm: f32) -> vec4<f32> {
 // CPU twin: cpu_mapper::to_robot_frame.
 fn to_robot_frame(d: vec2<f32>, cs: vec2<f32>) -> vec2<f32> {
     return vec2<f32>(cs.x * d.x + cs.y * d.y, -cs.y * d.x + cs.x * d.y);
-}
-
-// The network's output for stop `si` (its `pre` in the stop buffer) at position features pf.
-fn ism_eval_stop(si: u32, pf: vec4<f32>) -> f32 {
-    var out = net.b2.x;
-    for (var j = 0u; j < ISM_HIDDEN; j++) {
-        let w = net.w_pos[j];
-        let d = w.x * pf.x + w.y * pf.y + w.z * pf.z + w.w * pf.w;
-        let h = sigmoid(stops[si].pre[j] + d);
-        out += net.w2[j / 4u][j % 4u] * h;
-    }
-    return sigmoid(out);
 }

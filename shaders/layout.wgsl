@@ -1,7 +1,7 @@
 // Struct layouts shared with Rust: the twins of src/gpu/layout.rs. The test
 // tests/gpu_shaders.rs checks every member offset and struct size against Rust.
 
-// Per-dispatch constants (uniform).
+// Per-map constants (uniform).
 struct FuseParams {
     origin_mm: vec2<f32>,
     cell_mm: f32,
@@ -20,30 +20,19 @@ struct FuseParams {
     _pad2: f32,
 }
 
-// Per-cell half of the network (uniform): w_pos[j] = w1[j][8..12], w2 padded, b2 in .x.
-struct NetUniform {
-    w_pos: array<vec4<f32>, ISM_HIDDEN>,
-    w2: array<vec4<f32>, HIDDEN_VEC4>,
-    b2: vec4<f32>,
-}
-
-// One stop: pose, the sensor half of the first layer, and its span table.
+// One stop: pose, the sensor half of the first layer, its span table and its tiles.
 struct GpuStop {
     pos_mm: vec2<f32>,
     cos_sin: vec2<f32>,
-    pre: array<f32, HIDDEN_PAD>,
+    pre: array<vec4<f32>, HIDDEN_VEC4>,
     row0: u32,
     n_rows: u32,
     span_base: u32,
-    _pad: u32,
-}
-
-// A tile and the range of its stop list (stops in log order).
-struct TileWork {
-    tile_x: u32,
-    tile_y: u32,
-    start: u32,
-    count: u32,
+    tile_base: u32,
+    n_tiles: u32,
+    groups_x: u32,
+    _pad0: u32,
+    _pad1: u32,
 }
 
 // A point for the network kernel: world position and stop index.

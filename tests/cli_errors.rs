@@ -4,7 +4,11 @@ use std::path::Path;
 use std::process::Command;
 
 fn gridfuse(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gridfuse")).args(args).env("NODEVICE_SELECT", "1").output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_gridfuse"))
+        .args(args)
+        .env("NODEVICE_SELECT", "1")
+        .output()
+        .unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -16,7 +20,15 @@ fn world_case(dir: &Path, name: &str, text: &str) -> (i32, String, bool) {
     let w = dir.join(format!("{name}.toml"));
     std::fs::write(&w, text).unwrap();
     let out = dir.join(format!("{name}.jsonl"));
-    let (code, _, err) = gridfuse(&["simulate", "--world", w.to_str().unwrap(), "--stops", "3", "--out", out.to_str().unwrap()]);
+    let (code, _, err) = gridfuse(&[
+        "simulate",
+        "--world",
+        w.to_str().unwrap(),
+        "--stops",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     (code, err, out.exists())
 }
 
@@ -26,19 +38,46 @@ const BASE: &str = "size_mm = [300.0, 300.0]\nstart = { pose = [150.0, 150.0, 0.
 fn malformed_worlds_fail_cleanly() {
     let dir = tempfile::tempdir().unwrap();
     let cases = [
-        ("unknown_key", BASE.replace("size = [40.0, 40.0]", "size = [40.0, 40.0]\ncolour = 1"), "colour"),
-        ("missing_field", BASE.replace("size_mm = [300.0, 300.0]\n", ""), "size_mm"),
-        ("negative_size", BASE.replace("size = [40.0, 40.0]", "size = [40.0, -4.0]"), "rect[0].size"),
-        ("outside", BASE.replace("center = [60.0, 60.0]", "center = [290.0, 60.0]"), "rect[0]"),
-        ("start_inside", BASE.replace("pose = [150.0, 150.0, 0.0]", "pose = [60.0, 70.0, 0.0]"), "start.pose"),
+        (
+            "unknown_key",
+            BASE.replace("size = [40.0, 40.0]", "size = [40.0, 40.0]\ncolour = 1"),
+            "colour",
+        ),
+        (
+            "missing_field",
+            BASE.replace("size_mm = [300.0, 300.0]\n", ""),
+            "size_mm",
+        ),
+        (
+            "negative_size",
+            BASE.replace("size = [40.0, 40.0]", "size = [40.0, -4.0]"),
+            "rect[0].size",
+        ),
+        (
+            "outside",
+            BASE.replace("center = [60.0, 60.0]", "center = [290.0, 60.0]"),
+            "rect[0]",
+        ),
+        (
+            "start_inside",
+            BASE.replace("pose = [150.0, 150.0, 0.0]", "pose = [60.0, 70.0, 0.0]"),
+            "start.pose",
+        ),
     ];
     for (name, text, field) in cases {
         let (code, err, exists) = world_case(dir.path(), name, &text);
         assert_eq!(code, 1, "{name}: {err}");
         assert!(!exists, "{name}: an output file was left");
         assert!(!err.contains("panicked"), "{name}: {err}");
-        assert_eq!(err.trim().lines().count(), 1, "{name}: one line expected: {err}");
-        assert!(err.contains(&format!("{name}.toml:")) && err.contains(field), "{name}: {err}");
+        assert_eq!(
+            err.trim().lines().count(),
+            1,
+            "{name}: one line expected: {err}"
+        );
+        assert!(
+            err.contains(&format!("{name}.toml:")) && err.contains(field),
+            "{name}: {err}"
+        );
     }
 }
 
@@ -48,11 +87,22 @@ fn malformed_log_fails_cleanly_and_leaves_nothing() {
     let log = dir.path().join("bad.jsonl");
     std::fs::write(&log, "{\"format\":\"gridfuse-log/1\"}\n{\"stop\":0,\"odom_pose\":[1,2,3],\"sensors\":[0,0,0,0,0,0,0,0]}\n{\"stop\":1,\"sensors\":[0,0,0,0,0,0,0,0]}\n").unwrap();
     let out = dir.path().join("map_out");
-    let (code, _, err) = gridfuse(&["fuse", "--log", log.to_str().unwrap(), "--backend", "cpu", "--out", out.to_str().unwrap()]);
+    let (code, _, err) = gridfuse(&[
+        "fuse",
+        "--log",
+        log.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("bad.jsonl:3: odom_pose"), "{err}");
     assert!(!out.exists());
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     assert_eq!(leftovers.len(), 1, "{leftovers:?}");
 }
 

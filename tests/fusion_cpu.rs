@@ -19,7 +19,12 @@ fn random_network(seed: u64) -> Network {
 
 /// A network whose output is exactly `p` everywhere (all weights 0, b2 = logit p).
 fn constant_network(p: f32) -> Network {
-    Network { w1: [[0.0; 12]; 10], b1: [0.0; 10], w2: [0.0; 10], b2: (p / (1.0 - p)).ln() }
+    Network {
+        w1: [[0.0; 12]; 10],
+        b1: [0.0; 10],
+        w2: [0.0; 10],
+        b2: (p / (1.0 - p)).ln(),
+    }
 }
 
 fn random_stops(n: usize, seed: u64) -> Vec<MapStop> {
@@ -40,7 +45,10 @@ fn fusing_one_half_changes_nothing() {
     for rule in FusionRule::all(2.0) {
         let params = FusionParams::new(rule, PriorMode::None, 0.07, 0.001, None, 85.0);
         let mut map = GlobalMap::new(200, 150, 1.0, [0.0, 0.0]);
-        map.sum.iter_mut().enumerate().for_each(|(i, s)| *s = (i % 7) as f32 - 3.0);
+        map.sum
+            .iter_mut()
+            .enumerate()
+            .for_each(|(i, s)| *s = (i % 7) as f32 - 3.0);
         let before = map.clone();
         fuse_stops(&mut map, &net, &params, &random_stops(20, 1));
         for (a, b) in map.sum.iter().zip(&before.sum) {
@@ -59,7 +67,10 @@ fn output_equal_to_model_prior_changes_nothing() {
     // With the plain prior the same outputs read as "free".
     let plain = FusionParams::new(FusionRule::Bayes, PriorMode::None, 0.06, 0.001, None, 85.0);
     fuse_stops(&mut map, &net, &plain, &random_stops(10, 2));
-    assert!(map.probabilities(FusionRule::Bayes).iter().any(|&p| p < 0.1));
+    assert!(map
+        .probabilities(FusionRule::Bayes)
+        .iter()
+        .any(|&p| p < 0.1));
 }
 
 #[test]
@@ -76,7 +87,11 @@ fn order_does_not_matter_without_the_belief_clamp() {
         fuse_stops(&mut b, &net, &params, &reversed);
         let pa = a.probabilities(rule);
         let pb = b.probabilities(rule);
-        let max = pa.iter().zip(&pb).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        let max = pa
+            .iter()
+            .zip(&pb)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
         assert!(max < 1e-4, "{rule}: max |Δp| {max}");
     }
 }
@@ -86,8 +101,20 @@ fn order_matters_with_the_belief_clamp() {
     // Two stops on the same spot: one strongly occupied, one strongly free.
     let occ = constant_network(0.99);
     let free = constant_network(0.2);
-    let params = FusionParams::new(FusionRule::Bayes, PriorMode::None, 0.5, 0.001, Some((0.12, 0.97)), 85.0);
-    let stop = MapStop { x_mm: 50.0, y_mm: 50.0, theta_rad: 0.0, sensors: [0.0; 8] };
+    let params = FusionParams::new(
+        FusionRule::Bayes,
+        PriorMode::None,
+        0.5,
+        0.001,
+        Some((0.12, 0.97)),
+        85.0,
+    );
+    let stop = MapStop {
+        x_mm: 50.0,
+        y_mm: 50.0,
+        theta_rad: 0.0,
+        sensors: [0.0; 8],
+    };
     let mut a = GlobalMap::new(100, 100, 1.0, [0.0, 0.0]);
     let mut b = a.clone();
     fuse_stop(&mut a, &occ, &params, &stop);
@@ -95,17 +122,28 @@ fn order_matters_with_the_belief_clamp() {
     fuse_stop(&mut b, &free, &params, &stop);
     fuse_stop(&mut b, &occ, &params, &stop);
     let i = 50 * 100 + 50;
-    let (pa, pb) = (a.probabilities(FusionRule::Bayes)[i], b.probabilities(FusionRule::Bayes)[i]);
+    let (pa, pb) = (
+        a.probabilities(FusionRule::Bayes)[i],
+        b.probabilities(FusionRule::Bayes)[i],
+    );
     assert!((pa - pb).abs() > 0.05, "{pa} vs {pb}");
     // Occupied-then-free saturates at 0.97 first, then drops.
-    assert!((pa - (0.97f32 * 0.2 / (0.97 * 0.2 + 0.03 * 0.8))).abs() < 1e-3, "{pa}");
+    assert!(
+        (pa - (0.97f32 * 0.2 / (0.97 * 0.2 + 0.03 * 0.8))).abs() < 1e-3,
+        "{pa}"
+    );
 }
 
 #[test]
 fn discs_are_clipped_at_the_map_edges_and_exact_at_any_resolution() {
     let net = random_network(5);
     let params = FusionParams::new(FusionRule::Bayes, PriorMode::Model, 0.05, 0.001, None, 85.0);
-    let corner = MapStop { x_mm: 0.0, y_mm: 0.0, theta_rad: 0.5, sensors: [100.0; 8] };
+    let corner = MapStop {
+        x_mm: 0.0,
+        y_mm: 0.0,
+        theta_rad: 0.5,
+        sensors: [100.0; 8],
+    };
     let mut map = GlobalMap::new(50, 50, 2.0, [0.0, 0.0]);
     fuse_stop(&mut map, &net, &params, &corner);
     let seen = observed_mask(&map, 85.0, &[corner]);
@@ -120,7 +158,9 @@ fn discs_are_clipped_at_the_map_edges_and_exact_at_any_resolution() {
             let (s, co) = corner.theta_rad.sin_cos();
             let (lx, ly) = (co * c[0] + s * c[1], -s * c[0] + co * c[1]);
             if seen[i] {
-                let p = net.predict(&corner.sensors, lx, ly, 85.0).clamp(0.001, 0.999);
+                let p = net
+                    .predict(&corner.sensors, lx, ly, 85.0)
+                    .clamp(0.001, 0.999);
                 let want = FusionRule::Bayes.j(p) - params.j_prior;
                 assert!((map.sum[i] - want).abs() < 1e-4, "cell {col},{row}");
             } else {
@@ -130,7 +170,15 @@ fn discs_are_clipped_at_the_map_edges_and_exact_at_any_resolution() {
     }
     // A stop far outside the map touches nothing.
     let mut m2 = GlobalMap::new(50, 50, 2.0, [0.0, 0.0]);
-    fuse_stop(&mut m2, &net, &params, &MapStop { x_mm: -500.0, ..corner });
+    fuse_stop(
+        &mut m2,
+        &net,
+        &params,
+        &MapStop {
+            x_mm: -500.0,
+            ..corner
+        },
+    );
     assert!(m2.sum.iter().all(|&s| s == 0.0));
 }
 

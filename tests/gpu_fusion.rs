@@ -65,6 +65,12 @@ fn assert_close(what: &str, d: &Diff) {
         d.observed, d.max, d.mean, d.agree, d.sum_rel
     );
     assert!(d.max <= 1e-3, "{what}: max |Δp| = {} > 1e-3", d.max);
+    // J-sums do not saturate like p: a looser check that still catches a wrong update.
+    assert!(
+        d.sum_rel <= 1e-3,
+        "{what}: max |ΔS|/(1+|S|) = {} > 1e-3",
+        d.sum_rel
+    );
     assert!(d.mean <= 1e-5, "{what}: mean |Δp| = {} > 1e-5", d.mean);
     assert!(
         d.agree >= 0.9999,

@@ -71,3 +71,12 @@ fn network_kernel_with_no_points_returns_nothing() {
         "a point naming a missing stop must be refused"
     );
 }
+
+/// The cheap probe agrees with opening a context.
+#[test]
+fn adapter_probe_agrees_with_the_context() {
+    let Some(_ctx) = gpu_support::gpu() else {
+        return;
+    };
+    assert!(gridfuse::gpu::adapter_available());
+}

@@ -4,8 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use gridfuse::gpu::layout::{
-    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuStop, Kernel, NetUniform,
-    TileWork, SHARED_SOURCES,
+    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuStop, Kernel,
+    SHARED_SOURCES,
 };
 
 /// Parses and validates one kernel; on failure, an error naming file and line.
@@ -120,15 +120,6 @@ fn rust_layouts() -> Vec<RustLayout> {
             ],
         },
         RustLayout {
-            wgsl_name: "NetUniform",
-            size: size_of::<NetUniform>(),
-            members: vec![
-                ("w_pos", offset_of!(NetUniform, w_pos)),
-                ("w2", offset_of!(NetUniform, w2)),
-                ("b2", offset_of!(NetUniform, b2)),
-            ],
-        },
-        RustLayout {
             wgsl_name: "GpuStop",
             size: size_of::<GpuStop>(),
             members: vec![
@@ -138,17 +129,11 @@ fn rust_layouts() -> Vec<RustLayout> {
                 ("row0", offset_of!(GpuStop, row0)),
                 ("n_rows", offset_of!(GpuStop, n_rows)),
                 ("span_base", offset_of!(GpuStop, span_base)),
-                ("_pad", offset_of!(GpuStop, _pad)),
-            ],
-        },
-        RustLayout {
-            wgsl_name: "TileWork",
-            size: size_of::<TileWork>(),
-            members: vec![
-                ("tile_x", offset_of!(TileWork, tile_x)),
-                ("tile_y", offset_of!(TileWork, tile_y)),
-                ("start", offset_of!(TileWork, start)),
-                ("count", offset_of!(TileWork, count)),
+                ("tile_base", offset_of!(GpuStop, tile_base)),
+                ("n_tiles", offset_of!(GpuStop, n_tiles)),
+                ("groups_x", offset_of!(GpuStop, groups_x)),
+                ("_pad0", offset_of!(GpuStop, _pad)),
+                ("_pad1", offset_of!(GpuStop, _pad) + 4),
             ],
         },
         RustLayout {

@@ -16,12 +16,23 @@ struct Row {
 }
 
 fn paper_table() -> Vec<Row> {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/paper_table1.csv")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/paper_table1.csv"
+    ))
+    .unwrap();
     text.lines()
         .filter(|l| !l.starts_with('#') && !l.starts_with("sensor"))
         .map(|l| {
             let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-            Row { sensor: v[0] as usize, distance: v[1], mean: v[2], std: v[3], min: v[4], max: v[5] }
+            Row {
+                sensor: v[0] as usize,
+                distance: v[1],
+                mean: v[2],
+                std: v[3],
+                min: v[4],
+                max: v[5],
+            }
         })
         .collect()
 }
@@ -38,15 +49,33 @@ fn reproduces_table_one() {
         let sim = ir_table(&model, idx, 1.0, &ds, 100, 7);
         for (p, s) in mine.iter().zip(&sim) {
             let tol = (0.05 * p.mean).max(10.0);
-            assert!((s.mean - p.mean).abs() <= tol, "sensor {paper_sensor} at {} mm: mean {} vs paper {}", p.distance, s.mean, p.mean);
+            assert!(
+                (s.mean - p.mean).abs() <= tol,
+                "sensor {paper_sensor} at {} mm: mean {} vs paper {}",
+                p.distance,
+                s.mean,
+                p.mean
+            );
             if p.std >= 2.0 {
-                assert!(s.std >= p.std / 2.0 && s.std <= p.std * 2.0, "sensor {paper_sensor} at {} mm: σ {} vs paper {}", p.distance, s.std, p.std);
+                assert!(
+                    s.std >= p.std / 2.0 && s.std <= p.std * 2.0,
+                    "sensor {paper_sensor} at {} mm: σ {} vs paper {}",
+                    p.distance,
+                    s.std,
+                    p.std
+                );
             }
             let spread_p = p.max - p.min;
             let spread_s = (s.max - s.min) as f64;
             if p.std >= 2.0 {
                 // Where readings are almost all 0 or 1023 the span is a count or two.
-                assert!(spread_s >= spread_p / 2.0 && spread_s <= spread_p * 2.0, "sensor {paper_sensor} at {} mm: spread {} vs paper {}", p.distance, spread_s, spread_p);
+                assert!(
+                    spread_s >= spread_p / 2.0 && spread_s <= spread_p * 2.0,
+                    "sensor {paper_sensor} at {} mm: spread {} vs paper {}",
+                    p.distance,
+                    spread_s,
+                    spread_p
+                );
             }
             if p.distance <= 20.0 && paper_sensor == 2 {
                 assert_eq!(s.mean, 1023.0, "saturated at {} mm", p.distance);
@@ -71,11 +100,16 @@ fn saturated_at_twenty_mm_and_closer_for_every_sensor() {
 #[test]
 fn sensors_differ_between_the_two_rows() {
     let model = IrModel::default();
-    let at35: Vec<f64> = (0..8).map(|i| ir_table(&model, i, 1.0, &[35.0], 200, 5)[0].mean).collect();
+    let at35: Vec<f64> = (0..8)
+        .map(|i| ir_table(&model, i, 1.0, &[35.0], 200, 5)[0].mean)
+        .collect();
     for (i, m) in at35.iter().enumerate() {
         assert!(*m >= 245.6 - 10.0 && *m <= 425.2 + 10.0, "sensor {i}: {m}");
     }
-    let distinct = at35.iter().map(|m| m.round() as i64).collect::<std::collections::BTreeSet<_>>();
+    let distinct = at35
+        .iter()
+        .map(|m| m.round() as i64)
+        .collect::<std::collections::BTreeSet<_>>();
     assert!(distinct.len() >= 6, "sensors should differ: {at35:?}");
 }
 
@@ -87,7 +121,11 @@ fn readings_independent_in_time() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for d in [30.0, 40.0, 50.0] {
         let (world, pose) = wall_rig(4, d, 1.0, 0.0);
-        let v: Vec<f64> = model.read_many(&world, pose, 500, &mut rng).iter().map(|r| r[4] as f64).collect();
+        let v: Vec<f64> = model
+            .read_many(&world, pose, 500, &mut rng)
+            .iter()
+            .map(|r| r[4] as f64)
+            .collect();
         let succ = v.windows(2).map(|w| (w[1] - w[0]).abs()).sum::<f64>() / (v.len() - 1) as f64;
         let mut all = 0.0;
         let mut n = 0usize;
@@ -98,7 +136,10 @@ fn readings_independent_in_time() {
             }
         }
         let all = all / n as f64;
-        assert!((succ - all).abs() <= 0.2 * all, "at {d} mm: successive {succ:.2} vs all pairs {all:.2}");
+        assert!(
+            (succ - all).abs() <= 0.2 * all,
+            "at {d} mm: successive {succ:.2} vs all pairs {all:.2}"
+        );
     }
 }
 
@@ -112,7 +153,10 @@ fn turned_or_off_axis_walls_read_less() {
             for turn_deg in [20.0f64, 40.0, -30.0] {
                 let (w, p) = wall_rig(i, d, 1.0, turn_deg.to_radians());
                 let turned = model.expected(&w, p, i);
-                assert!(turned < straight, "sensor {i} {d} mm turned {turn_deg}°: {turned} vs {straight}");
+                assert!(
+                    turned < straight,
+                    "sensor {i} {d} mm turned {turn_deg}°: {turned} vs {straight}"
+                );
             }
         }
     }
@@ -129,8 +173,16 @@ fn concave_corner_reads_at_least_either_wall() {
     let model = IrModel::default();
     // Robot heading +x at (100, 100); front sensors face a corner made of a wall at
     // x = 160 (vertical) and a wall at y = 130 (horizontal).
-    let vertical = Shape { kind: ShapeKind::wall([165.0, 0.0], [165.0, 300.0], 10.0), reflectivity: 1.0, label: "v".into() };
-    let horizontal = Shape { kind: ShapeKind::wall([0.0, 145.0], [300.0, 145.0], 10.0), reflectivity: 1.0, label: "h".into() };
+    let vertical = Shape {
+        kind: ShapeKind::wall([165.0, 0.0], [165.0, 300.0], 10.0),
+        reflectivity: 1.0,
+        label: "v".into(),
+    };
+    let horizontal = Shape {
+        kind: ShapeKind::wall([0.0, 145.0], [300.0, 145.0], 10.0),
+        reflectivity: 1.0,
+        label: "h".into(),
+    };
     let pose = gridfuse::robot::Pose::new(100.0, 100.0, 0.3);
     let only_v = World::from_shapes("v", [400.0, 400.0], pose, vec![vertical.clone()]);
     let only_h = World::from_shapes("h", [400.0, 400.0], pose, vec![horizontal.clone()]);
@@ -139,7 +191,10 @@ fn concave_corner_reads_at_least_either_wall() {
         let c = model.expected(&corner, pose, i);
         let v = model.expected(&only_v, pose, i);
         let h = model.expected(&only_h, pose, i);
-        assert!(c >= v.max(h) - 1e-9, "sensor {i}: corner {c} vs walls {v}, {h}");
+        assert!(
+            c >= v.max(h) - 1e-9,
+            "sensor {i}: corner {c} vs walls {v}, {h}"
+        );
     }
     // And the corner matters somewhere: the front-left sensor sees both.
     assert!(model.expected(&corner, pose, 1) > model.expected(&only_v, pose, 1));
@@ -153,7 +208,10 @@ fn polystyrene_reads_brighter_than_wood() {
     let bright = ir_table(&model, 4, poly, &[40.0], 200, 9)[0].mean;
     // Table II: sensor 5 at 40 mm reads 706.5 on polystyrene vs about 290 on wood.
     assert!(bright > 2.0 * wood, "polystyrene {bright} vs wood {wood}");
-    assert!((wood - 290.0).abs() < 30.0 && (bright - 706.5).abs() < 70.0, "{wood} {bright}");
+    assert!(
+        (wood - 290.0).abs() < 30.0 && (bright - 706.5).abs() < 70.0,
+        "{wood} {bright}"
+    );
 }
 
 #[test]

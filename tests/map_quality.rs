@@ -26,14 +26,28 @@ fn maps(poses: PoseSource, variants: Vec<(FusionRule, PriorMode)>) -> Vec<MapRes
         origin_mm: [0.0, 0.0],
     };
     let sel = select_stops(&log, poses, SaturationPolicy::Skip, Path::new("sim")).unwrap();
-    assert!(sel.stops.len() > 900, "only {} stops fused", sel.stops.len());
-    let job = MapJob { model: &model, options, world: Some(&world) };
+    assert!(
+        sel.stops.len() > 900,
+        "only {} stops fused",
+        sel.stops.len()
+    );
+    let job = MapJob {
+        model: &model,
+        options,
+        world: Some(&world),
+    };
     job.run(&sel.stops, &mut Backend::Cpu).unwrap()
 }
 
 #[test]
 fn bayes_with_true_poses_meets_the_quality_bar() {
-    let r = maps(PoseSource::Truth, vec![(FusionRule::Bayes, PriorMode::Model), (FusionRule::Bayes, PriorMode::None)]);
+    let r = maps(
+        PoseSource::Truth,
+        vec![
+            (FusionRule::Bayes, PriorMode::Model),
+            (FusionRule::Bayes, PriorMode::None),
+        ],
+    );
     let m = r[0].metrics.as_ref().unwrap();
     eprintln!("bayes/model prior: {m:?}");
     assert!(m.accuracy.unwrap() >= 0.90, "accuracy {:?}", m.accuracy);
@@ -48,8 +62,14 @@ fn bayes_with_true_poses_meets_the_quality_bar() {
 
 #[test]
 fn odometry_poses_give_a_usable_map() {
-    let r = maps(PoseSource::Odometry, vec![(FusionRule::Bayes, PriorMode::Model)]);
+    let r = maps(
+        PoseSource::Odometry,
+        vec![(FusionRule::Bayes, PriorMode::Model)],
+    );
     let m = r[0].metrics.as_ref().unwrap();
     eprintln!("bayes/odometry: {m:?}");
-    assert!(m.accuracy.unwrap() >= 0.85 && m.roc_auc.unwrap() >= 0.85, "{m:?}");
+    assert!(
+        m.accuracy.unwrap() >= 0.85 && m.roc_auc.unwrap() >= 0.85,
+        "{m:?}"
+    );
 }

@@ -10,8 +10,20 @@ use gridfuse::world::World;
 use gridfuse::Error;
 
 fn small_log() -> RunLog {
-    let w = World::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/worlds/four_boxes.toml"))).unwrap();
-    simulate(&w, &IrModel::default(), &SimConfig { stops: 5, ..SimConfig::default() }).0
+    let w = World::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/worlds/four_boxes.toml"
+    )))
+    .unwrap();
+    simulate(
+        &w,
+        &IrModel::default(),
+        &SimConfig {
+            stops: 5,
+            ..SimConfig::default()
+        },
+    )
+    .0
 }
 
 fn text_of(log: &RunLog) -> String {
@@ -26,7 +38,12 @@ fn read(text: &str) -> gridfuse::Result<RunLog> {
 
 fn expect_error(text: &str, line: usize, field: &str) {
     match read(text) {
-        Err(Error::Parse { line: l, field: f, message, .. }) => {
+        Err(Error::Parse {
+            line: l,
+            field: f,
+            message,
+            ..
+        }) => {
             assert_eq!(l, line, "{message}");
             assert_eq!(f, field, "{message}");
         }

@@ -8,7 +8,11 @@ use gridfuse::robot::IrModel;
 use gridfuse::world::World;
 
 fn four_boxes() -> World {
-    World::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/worlds/four_boxes.toml"))).unwrap()
+    World::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/worlds/four_boxes.toml"
+    )))
+    .unwrap()
 }
 
 fn log_bytes(world: &World, cfg: &SimConfig) -> Vec<u8> {
@@ -21,11 +25,17 @@ fn log_bytes(world: &World, cfg: &SimConfig) -> Vec<u8> {
 #[test]
 fn thousand_stops_stay_clear_and_cover_the_arena() {
     let world = four_boxes();
-    let cfg = SimConfig { seed: 3, ..SimConfig::default() };
+    let cfg = SimConfig {
+        seed: 3,
+        ..SimConfig::default()
+    };
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
     assert_eq!(log.stops.len(), 1000);
     for p in &summary.path {
-        assert!(world.disc_fits(p.x, p.y, 29.0), "body overlaps an obstacle at {p:?}");
+        assert!(
+            world.disc_fits(p.x, p.y, 29.0),
+            "body overlaps an obstacle at {p:?}"
+        );
     }
     let (visited, free) = coverage(&world, &summary.path, 50.0);
     let share = visited as f64 / free as f64;
@@ -34,8 +44,19 @@ fn thousand_stops_stay_clear_and_cover_the_arena() {
 
 #[test]
 fn passage_world_is_explored_through_the_gap() {
-    let world = World::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/worlds/passage.toml"))).unwrap();
-    let (_, summary) = simulate(&world, &IrModel::default(), &SimConfig { seed: 5, ..SimConfig::default() });
+    let world = World::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/worlds/passage.toml"
+    )))
+    .unwrap();
+    let (_, summary) = simulate(
+        &world,
+        &IrModel::default(),
+        &SimConfig {
+            seed: 5,
+            ..SimConfig::default()
+        },
+    );
     for p in &summary.path {
         assert!(world.disc_fits(p.x, p.y, 29.0));
     }
@@ -46,7 +67,11 @@ fn passage_world_is_explored_through_the_gap() {
 #[test]
 fn same_seed_same_bytes_different_seed_differs() {
     let world = four_boxes();
-    let cfg = SimConfig { stops: 200, seed: 42, ..SimConfig::default() };
+    let cfg = SimConfig {
+        stops: 200,
+        seed: 42,
+        ..SimConfig::default()
+    };
     let a = log_bytes(&world, &cfg);
     let b = log_bytes(&world, &cfg);
     assert_eq!(a, b);
@@ -58,18 +83,40 @@ fn same_seed_same_bytes_different_seed_differs() {
 fn pose_error_falls_with_umbmark_and_periodic_correction() {
     let world = four_boxes();
     let ir = IrModel::default();
-    let base = SimConfig { seed: 9, ..SimConfig::default() };
+    let base = SimConfig {
+        seed: 9,
+        ..SimConfig::default()
+    };
     let cal = gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
     let run = |calibration: Calibration, recalibration: Option<RecalibrationPolicy>| {
-        simulate(&world, &ir, &SimConfig { calibration, recalibration, ..base.clone() }).1
+        simulate(
+            &world,
+            &ir,
+            &SimConfig {
+                calibration,
+                recalibration,
+                ..base.clone()
+            },
+        )
+        .1
     };
     let nominal = run(Calibration::nominal(), None);
     let corrected = run(cal, None);
     let periodic = run(cal, Some(RecalibrationPolicy::with_threshold_mm(500.0)));
     // The odometry does not steer: all three share one true path.
     assert_eq!(nominal.path, periodic.path);
-    assert!(nominal.mean_pose_error_mm > corrected.mean_pose_error_mm, "{} vs {}", nominal.mean_pose_error_mm, corrected.mean_pose_error_mm);
-    assert!(corrected.mean_pose_error_mm > periodic.mean_pose_error_mm, "{} vs {}", corrected.mean_pose_error_mm, periodic.mean_pose_error_mm);
+    assert!(
+        nominal.mean_pose_error_mm > corrected.mean_pose_error_mm,
+        "{} vs {}",
+        nominal.mean_pose_error_mm,
+        corrected.mean_pose_error_mm
+    );
+    assert!(
+        corrected.mean_pose_error_mm > periodic.mean_pose_error_mm,
+        "{} vs {}",
+        corrected.mean_pose_error_mm,
+        periodic.mean_pose_error_mm
+    );
     assert!(nominal.mean_heading_error_deg > corrected.mean_heading_error_deg);
     assert!(corrected.mean_heading_error_deg > periodic.mean_heading_error_deg);
 }
@@ -78,17 +125,52 @@ fn pose_error_falls_with_umbmark_and_periodic_correction() {
 fn smaller_recalibration_threshold_calibrates_more_and_errs_less() {
     let world = four_boxes();
     let ir = IrModel::default();
-    let base = SimConfig { seed: 4, stops: 500, ..SimConfig::default() };
-    let run = |t: f64| simulate(&world, &ir, &SimConfig { recalibration: Some(RecalibrationPolicy::with_threshold_mm(t)), ..base.clone() }).1;
+    let base = SimConfig {
+        seed: 4,
+        stops: 500,
+        ..SimConfig::default()
+    };
+    let run = |t: f64| {
+        simulate(
+            &world,
+            &ir,
+            &SimConfig {
+                recalibration: Some(RecalibrationPolicy::with_threshold_mm(t)),
+                ..base.clone()
+            },
+        )
+        .1
+    };
     let small = run(200.0);
     let large = run(1500.0);
-    assert!(small.calibrations > large.calibrations, "{} vs {}", small.calibrations, large.calibrations);
-    assert!(small.mean_pose_error_mm < large.mean_pose_error_mm, "{} vs {}", small.mean_pose_error_mm, large.mean_pose_error_mm);
+    assert!(
+        small.calibrations > large.calibrations,
+        "{} vs {}",
+        small.calibrations,
+        large.calibrations
+    );
+    assert!(
+        small.mean_pose_error_mm < large.mean_pose_error_mm,
+        "{} vs {}",
+        small.mean_pose_error_mm,
+        large.mean_pose_error_mm
+    );
     // The log marks the calibrated stops.
-    let (log, s) = simulate(&world, &ir, &SimConfig { recalibration: Some(RecalibrationPolicy::with_threshold_mm(200.0)), ..base.clone() });
+    let (log, s) = simulate(
+        &world,
+        &ir,
+        &SimConfig {
+            recalibration: Some(RecalibrationPolicy::with_threshold_mm(200.0)),
+            ..base.clone()
+        },
+    );
     let marked = log.stops.iter().filter(|st| st.calibrated).count();
     assert!(marked > 0 && marked <= s.calibrations);
-    assert!(log.stops.iter().filter(|st| st.calibrated).all(|st| st.correction.is_some()));
+    assert!(log
+        .stops
+        .iter()
+        .filter(|st| st.calibrated)
+        .all(|st| st.correction.is_some()));
 }
 
 #[test]
@@ -103,15 +185,23 @@ fn a_step_into_a_wall_is_cut_short_and_never_overlaps() {
     let mut pose = Pose::new(775.0 - 29.0 - 10.0, 400.0, 0.0);
     let mut bumps = 0;
     for _ in 0..20 {
-        let (p, dl, dr, bumped) = move_with_collisions(&world, &WheelParams::default(), pose, 60, 60, 8, &mut rng);
+        let (p, dl, dr, bumped) =
+            move_with_collisions(&world, &WheelParams::default(), pose, 60, 60, 8, &mut rng);
         assert!(world.disc_fits(p.x, p.y, 29.0), "{p:?}");
         assert!(dl <= 60 && dr <= 60);
         if bumped {
             bumps += 1;
-            assert!(dl < 60 || dr < 60, "a bumped step reports the counts actually turned");
+            assert!(
+                dl < 60 || dr < 60,
+                "a bumped step reports the counts actually turned"
+            );
         }
         pose = p;
     }
     assert!(bumps >= 15, "{bumps}");
-    assert!(pose.x > 775.0 - 29.0 - 1.5, "stopped {} mm short of the wall", 775.0 - 29.0 - pose.x);
+    assert!(
+        pose.x > 775.0 - 29.0 - 1.5,
+        "stopped {} mm short of the wall",
+        775.0 - 29.0 - pose.x
+    );
 }

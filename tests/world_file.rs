@@ -30,10 +30,18 @@ fn parse(text: &str) -> gridfuse::Result<World> {
 
 fn expect_parse_error(text: &str, line: usize, field: &str) -> String {
     match parse(text) {
-        Err(Error::Parse { path, line: l, field: f, message }) => {
+        Err(Error::Parse {
+            path,
+            line: l,
+            field: f,
+            message,
+        }) => {
             assert_eq!(path, Path::new("bad.toml"));
             assert_eq!(l, line, "line for {field}: {message}");
-            assert!(f.contains(field), "field {f:?} should name {field:?} ({message})");
+            assert!(
+                f.contains(field),
+                "field {f:?} should name {field:?} ({message})"
+            );
             message
         }
         other => panic!("expected a parse error for {field}, got {other:?}"),
@@ -78,29 +86,61 @@ fn missing_field_is_an_error() {
 
 #[test]
 fn negative_size_is_an_error() {
-    expect_parse_error(&GOOD.replace("size = [60.0, 40.0]", "size = [-60.0, 40.0]"), 7, "rect[0].size");
-    expect_parse_error(&GOOD.replace("size_mm = [400.0, 300.0]", "size_mm = [400.0, -1.0]"), 2, "size_mm");
-    expect_parse_error(&GOOD.replace("radius_mm = 20.0", "radius_mm = 0.0"), 11, "circle[0].radius_mm");
+    expect_parse_error(
+        &GOOD.replace("size = [60.0, 40.0]", "size = [-60.0, 40.0]"),
+        7,
+        "rect[0].size",
+    );
+    expect_parse_error(
+        &GOOD.replace("size_mm = [400.0, 300.0]", "size_mm = [400.0, -1.0]"),
+        2,
+        "size_mm",
+    );
+    expect_parse_error(
+        &GOOD.replace("radius_mm = 20.0", "radius_mm = 0.0"),
+        11,
+        "circle[0].radius_mm",
+    );
 }
 
 #[test]
 fn obstacle_outside_the_map_is_an_error() {
-    let msg = expect_parse_error(&GOOD.replace("center = [300.0, 250.0]", "center = [390.0, 250.0]"), 11, "circle[0]");
+    let msg = expect_parse_error(
+        &GOOD.replace("center = [300.0, 250.0]", "center = [390.0, 250.0]"),
+        11,
+        "circle[0]",
+    );
     assert!(msg.contains("outside the map"), "{msg}");
 }
 
 #[test]
 fn start_inside_an_obstacle_is_an_error() {
-    let msg = expect_parse_error(&GOOD.replace("pose = [100.0, 100.0, 90.0]", "pose = [250.0, 150.0, 0.0]"), 3, "start.pose");
+    let msg = expect_parse_error(
+        &GOOD.replace("pose = [100.0, 100.0, 90.0]", "pose = [250.0, 150.0, 0.0]"),
+        3,
+        "start.pose",
+    );
     assert!(msg.contains("rect[0]"), "{msg}");
     // Touching a wall with the body is an error too.
-    expect_parse_error(&GOOD.replace("pose = [100.0, 100.0, 90.0]", "pose = [100.0, 20.0, 0.0]"), 3, "start.pose");
+    expect_parse_error(
+        &GOOD.replace("pose = [100.0, 100.0, 90.0]", "pose = [100.0, 20.0, 0.0]"),
+        3,
+        "start.pose",
+    );
 }
 
 #[test]
 fn unknown_material_and_wrong_type_are_errors() {
-    expect_parse_error(&GOOD.replace("material = \"foam\"", "material = \"steel\""), 11, "circle[0].material");
-    expect_parse_error(&GOOD.replace("radius_mm = 20.0", "radius_mm = \"big\""), 13, "radius_mm");
+    expect_parse_error(
+        &GOOD.replace("material = \"foam\"", "material = \"steel\""),
+        11,
+        "circle[0].material",
+    );
+    expect_parse_error(
+        &GOOD.replace("radius_mm = 20.0", "radius_mm = \"big\""),
+        13,
+        "radius_mm",
+    );
 }
 
 #[test]

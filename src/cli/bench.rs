@@ -6,7 +6,7 @@
 //! timed `--runs` times on a fresh map; the best run counts. The GPU time is the
 //! whole `GpuMapper::fuse` call: binning on the CPU, upload, kernel, read-back.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args as ClapArgs;
@@ -19,12 +19,11 @@ use crate::constants::{
 };
 use crate::fusion::cpu_mapper::fuse_stops;
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
+use crate::gpu::layout::{TILE_H, TILE_W};
 use crate::gpu::{GpuContext, GpuMapper};
-use crate::ism::Network;
+use crate::ism::model_file::DEFAULT_MODEL_PATH;
+use crate::ism::{Model, Network};
 use crate::{Error, Result};
-
-/// The shipped model, used when present.
-pub const DEFAULT_MODEL: &str = "fixtures/ism_12_10_1.json";
 
 /// Benchmark the GPU mapper against the CPU reference on the paper's workload.
 #[derive(Debug, ClapArgs)]
@@ -47,10 +46,12 @@ pub struct Args {
     /// Fusion rule.
     #[arg(long, default_value = "bayes")]
     pub fusion: FusionRule,
-    /// Model file (default: fixtures/ism_12_10_1.json when it exists, else a seeded
-    /// random network with N(0, 2²) weights).
-    #[arg(long)]
+    /// Model file (default: the shipped model, fixtures/ism_12_10_1.json).
+    #[arg(long, conflicts_with = "random_network")]
     pub model: Option<PathBuf>,
+    /// Use a seeded random network with N(0, 2²) weights instead of a model.
+    #[arg(long)]
+    pub random_network: bool,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
@@ -71,49 +72,6 @@ pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
         }
     };
     Ok((parse(c, "COLS")?, parse(r, "ROWS")?))
-}
-
-/// A network from a model file (`gridfuse-ism/1`, DESIGN §6): weights and prior p0.
-fn load_model(path: &Path) -> Result<(Network, f32)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let v: serde_json::Value = serde_json::from_str(&text)
-        .map_err(|e| Error::parse(path, e.line(), "json", e.to_string()))?;
-    let bad = |field: &str, msg: &str| Error::invalid(path, format!("{field}: {msg}"));
-    let num = |x: &serde_json::Value, field: &str| -> Result<f32> {
-        x.as_f64()
-            .map(|f| f as f32)
-            .filter(|f| f.is_finite())
-            .ok_or_else(|| bad(field, "expected a finite number"))
-    };
-    let arr = |x: &serde_json::Value, n: usize, field: &str| -> Result<Vec<f32>> {
-        let a = x
-            .as_array()
-            .ok_or_else(|| bad(field, "expected an array"))?;
-        if a.len() != n {
-            return Err(bad(
-                field,
-                &format!("expected {n} values, found {}", a.len()),
-            ));
-        }
-        a.iter().map(|x| num(x, field)).collect()
-    };
-    let mut net = Network {
-        w1: [[0.0; ISM_INPUTS]; ISM_HIDDEN],
-        b1: [0.0; ISM_HIDDEN],
-        w2: [0.0; ISM_HIDDEN],
-        b2: num(&v["b2"], "b2")?,
-    };
-    let w1 = v["w1"]
-        .as_array()
-        .filter(|a| a.len() == ISM_HIDDEN)
-        .ok_or_else(|| bad("w1", &format!("expected {ISM_HIDDEN} rows")))?;
-    for (j, row) in w1.iter().enumerate() {
-        net.w1[j].copy_from_slice(&arr(row, ISM_INPUTS, &format!("w1[{j}]"))?);
-    }
-    net.b1.copy_from_slice(&arr(&v["b1"], ISM_HIDDEN, "b1")?);
-    net.w2.copy_from_slice(&arr(&v["w2"], ISM_HIDDEN, "w2")?);
-    let prior = num(&v["prior"], "prior")?;
-    Ok((net, prior))
 }
 
 /// A seeded random network with N(0, 2²) weights (the scale trained networks have).
@@ -178,7 +136,8 @@ fn best_of(
 
 /// Runs the benchmark.
 pub fn run(a: Args) -> Result<()> {
-    if !(a.cell_mm.is_finite() && a.cell_mm > 0.0) {
+    let cell_ok = a.cell_mm.is_finite() && a.cell_mm > 0.0;
+    if !cell_ok {
         return Err(Error::Usage(format!(
             "--cell-mm {}: must be > 0",
             a.cell_mm
@@ -188,27 +147,23 @@ pub fn run(a: Args) -> Result<()> {
         return Err(Error::Usage("--stops 0: nothing to measure".into()));
     }
     let (cols, rows) = a.size;
-    let model_path = a.model.clone().or_else(|| {
-        Path::new(DEFAULT_MODEL)
-            .exists()
-            .then(|| DEFAULT_MODEL.into())
-    });
-    let (net, p0, network) = match &model_path {
-        Some(p) => {
-            let (net, p0) = load_model(p)?;
-            (net, p0, format!("model {}", p.display()))
-        }
-        None => (
+    let (net, p0, radius_mm, network) = if a.random_network {
+        (
             random_network(a.seed),
             0.05,
-            format!(
-                "random N(0, 2²) weights, seed {} (no {DEFAULT_MODEL})",
-                a.seed
-            ),
-        ),
+            ISM_RADIUS_MM,
+            format!("random N(0, 2²) weights, seed {}", a.seed),
+        )
+    } else {
+        let m = Model::load_or_default(a.model.as_deref())?;
+        let name = match &a.model {
+            Some(p) => format!("model {}", p.display()),
+            None => format!("shipped model {DEFAULT_MODEL_PATH}"),
+        };
+        (m.network, m.prior, m.radius_mm, name)
     };
     let rule = a.fusion;
-    let params = FusionParams::new(rule, PriorMode::Model, p0, FUSION_EPS, None, ISM_RADIUS_MM);
+    let params = FusionParams::new(rule, PriorMode::Model, p0, FUSION_EPS, None, radius_mm);
     let (w_mm, h_mm) = (cols as f32 * a.cell_mm, rows as f32 * a.cell_mm);
     let stops = random_stops(a.seed, a.stops, w_mm, h_mm);
     let start = GlobalMap::new(cols, rows, a.cell_mm, [0.0, 0.0]);
@@ -236,10 +191,15 @@ pub fn run(a: Args) -> Result<()> {
         .zip(&pc)
         .map(|(g, c)| (g - c).abs())
         .fold(0.0f32, f32::max);
+    let lanes = (TILE_W * TILE_H) as f64;
+    let lane_use = updates / (stats.workgroups as f64 * lanes).max(1.0);
     let gpu_rate = updates / gpu_s;
     let cpu_rate = updates / cpu_s;
     let ratio = gpu_rate / cpu_rate;
-    println!("gridfuse bench: {} stops, R = {ISM_RADIUS_MM} mm, {cols}×{rows} cells of {} mm, rule {rule}", a.stops, a.cell_mm);
+    println!(
+        "gridfuse bench: {} stops, R = {radius_mm} mm, {cols}×{rows} cells of {} mm, rule {rule}",
+        a.stops, a.cell_mm
+    );
     println!("network:   {network}");
     println!("adapter:   {adapter}");
     println!(
@@ -248,7 +208,12 @@ pub fn run(a: Args) -> Result<()> {
         updates / a.stops as f64,
         a.runs.max(1)
     );
-    println!("GPU:       {gpu_s:.3} s  {gpu_rate:.3e} cell updates/s");
+    println!(
+        "GPU:       {gpu_s:.3} s  {gpu_rate:.3e} cell updates/s ({} dispatches, {} workgroups, {:.0}% of lanes busy)",
+        stats.dispatches,
+        stats.workgroups,
+        100.0 * lane_use
+    );
     println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
     println!("ratio:     {ratio:.2}× (GPU / CPU); max |Δp| GPU vs CPU {max_dp:.2e}");
     if a.json {
@@ -263,7 +228,8 @@ pub fn run(a: Args) -> Result<()> {
             "stops": a.stops,
             "size": [cols, rows],
             "cell_mm": a.cell_mm,
-            "radius_mm": ISM_RADIUS_MM,
+            "radius_mm": radius_mm,
+            "lane_use": lane_use,
             "rule": rule.name(),
             "runs": a.runs.max(1),
             "seed": a.seed,

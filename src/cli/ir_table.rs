@@ -37,23 +37,42 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     if a.sensor >= N_SENSORS {
-        return Err(Error::Usage(format!("--sensor must be 0..{}, got {}", N_SENSORS - 1, a.sensor)));
+        return Err(Error::Usage(format!(
+            "--sensor must be 0..{}, got {}",
+            N_SENSORS - 1,
+            a.sensor
+        )));
     }
     if !(a.step > 0.0 && a.from >= 0.0 && a.to >= a.from) {
-        return Err(Error::Usage("need 0 <= --from <= --to and --step > 0".into()));
+        return Err(Error::Usage(
+            "need 0 <= --from <= --to and --step > 0".into(),
+        ));
     }
     if a.samples == 0 {
         return Err(Error::Usage("--samples must be at least 1".into()));
     }
     let refl = World::builtin_material(&a.material).ok_or_else(|| {
-        Error::Usage(format!("unknown material {:?} (wood, polystyrene)", a.material))
+        Error::Usage(format!(
+            "unknown material {:?} (wood, polystyrene)",
+            a.material
+        ))
     })?;
     let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize + 1;
     let distances: Vec<f64> = (0..n).map(|k| a.from + k as f64 * a.step).collect();
-    let rows = ir_table(&IrModel::default(), a.sensor, refl, &distances, a.samples, a.seed);
+    let rows = ir_table(
+        &IrModel::default(),
+        a.sensor,
+        refl,
+        &distances,
+        a.samples,
+        a.seed,
+    );
     println!("distance_mm,mean,min,max,std");
     for r in rows {
-        println!("{},{:.1},{},{},{:.1}", r.distance_mm, r.mean, r.min, r.max, r.std);
+        println!(
+            "{},{:.1},{},{},{:.1}",
+            r.distance_mm, r.mean, r.min, r.max, r.std
+        );
     }
     Ok(())
 }

@@ -28,15 +28,29 @@ pub struct Args {
 }
 
 /// Maps a log into `out` and prints what it did. Shared by `map` and `fuse`.
-pub fn map_log(log: &RunLog, log_path: &Path, world: Option<&World>, m: &MapArgs, out: &Path) -> Result<()> {
+pub fn map_log(
+    log: &RunLog,
+    log_path: &Path,
+    world: Option<&World>,
+    m: &MapArgs,
+    out: &Path,
+) -> Result<()> {
     let model = m.load_model()?;
     let options = m.options(world)?;
     let selected = select_stops(log, options.poses, options.saturation, log_path)?;
     let mut backend = Backend::open(m.backend, m.verbose)?;
     if m.verbose {
-        eprintln!("gridfuse: mapping {} stops on {}", selected.stops.len(), backend.describe());
+        eprintln!(
+            "gridfuse: mapping {} stops on {}",
+            selected.stops.len(),
+            backend.describe()
+        );
     }
-    let job = MapJob { model: &model, options: options.clone(), world };
+    let job = MapJob {
+        model: &model,
+        options: options.clone(),
+        world,
+    };
     let t0 = std::time::Instant::now();
     let results = job.run(&selected.stops, &mut backend)?;
     let secs = t0.elapsed().as_secs_f64();
@@ -45,7 +59,12 @@ pub fn map_log(log: &RunLog, log_path: &Path, world: Option<&World>, m: &MapArgs
         selected: &selected,
         backend: backend.describe(),
         options: &options,
-        model_source: m.model.as_ref().map_or("built-in fixtures/ism_12_10_1.json".into(), |p| p.display().to_string()),
+        model_source: m
+            .model
+            .as_ref()
+            .map_or("built-in fixtures/ism_12_10_1.json".into(), |p| {
+                p.display().to_string()
+            }),
     };
     write_outputs(out, &results, &info, world)?;
     println!(
@@ -73,5 +92,11 @@ pub fn run(a: Args) -> Result<()> {
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
     println!("{}", summary_line(&world, &summary));
-    map_log(&log, Path::new("(simulated run)"), Some(&world), &a.map, &a.out)
+    map_log(
+        &log,
+        Path::new("(simulated run)"),
+        Some(&world),
+        &a.map,
+        &a.out,
+    )
 }

@@ -58,9 +58,16 @@ pub struct MapArgs {
 }
 
 fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> {
-    let bad = || Error::Usage(format!("{what}: expected two numbers separated by '{sep}', got {s:?}"));
+    let bad = || {
+        Error::Usage(format!(
+            "{what}: expected two numbers separated by '{sep}', got {s:?}"
+        ))
+    };
     let (a, b) = s.split_once(sep).ok_or_else(bad)?;
-    Ok((a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?))
+    Ok((
+        a.trim().parse().map_err(|_| bad())?,
+        b.trim().parse().map_err(|_| bad())?,
+    ))
 }
 
 impl MapArgs {
@@ -71,15 +78,28 @@ impl MapArgs {
 
     /// Resolves the options; `world` sizes the map when `--size` is absent.
     pub fn options(&self, world: Option<&World>) -> Result<MapOptions> {
-        let prior = if self.prior == "none" { PriorMode::None } else { PriorMode::Model };
+        let prior = if self.prior == "none" {
+            PriorMode::None
+        } else {
+            PriorMode::Model
+        };
         if !(self.pim_k.is_finite() && self.pim_k > 0.0) {
-            return Err(Error::Usage(format!("--pim-k must be > 0, got {}", self.pim_k)));
+            return Err(Error::Usage(format!(
+                "--pim-k must be > 0, got {}",
+                self.pim_k
+            )));
         }
         if !(self.eps > 0.0 && self.eps < 0.5) {
-            return Err(Error::Usage(format!("--eps must be in (0, 0.5), got {}", self.eps)));
+            return Err(Error::Usage(format!(
+                "--eps must be in (0, 0.5), got {}",
+                self.eps
+            )));
         }
         let variants = if self.fusion == "all" {
-            let mut v: Vec<_> = FusionRule::all(self.pim_k).into_iter().map(|r| (r, prior)).collect();
+            let mut v: Vec<_> = FusionRule::all(self.pim_k)
+                .into_iter()
+                .map(|r| (r, prior))
+                .collect();
             if prior == PriorMode::Model {
                 v.push((FusionRule::Bayes, PriorMode::None));
             }
@@ -93,13 +113,18 @@ impl MapArgs {
             Some(s) => {
                 let (lo, hi): (f32, f32) = pair(s, ',', "--clamp-belief")?;
                 if !(0.0 < lo && lo < 0.5 && 0.5 < hi && hi < 1.0) {
-                    return Err(Error::Usage(format!("--clamp-belief needs 0 < MIN < 0.5 < MAX < 1, got {s}")));
+                    return Err(Error::Usage(format!(
+                        "--clamp-belief needs 0 < MIN < 0.5 < MAX < 1, got {s}"
+                    )));
                 }
                 Some((lo, hi))
             }
         };
         if !(self.cell_mm.is_finite() && self.cell_mm > 0.0) {
-            return Err(Error::Usage(format!("--cell-mm must be positive, got {}", self.cell_mm)));
+            return Err(Error::Usage(format!(
+                "--cell-mm must be positive, got {}",
+                self.cell_mm
+            )));
         }
         let (cols, rows) = match (&self.size, world) {
             (Some(s), _) => pair::<usize>(s, 'x', "--size")?,
@@ -110,15 +135,25 @@ impl MapArgs {
             (None, None) => (crate::constants::MAP_CELLS, crate::constants::MAP_CELLS),
         };
         if cols == 0 || rows == 0 || cols.saturating_mul(rows) > 400_000_000 {
-            return Err(Error::Usage(format!("--size {cols}x{rows} is empty or too large")));
+            return Err(Error::Usage(format!(
+                "--size {cols}x{rows} is empty or too large"
+            )));
         }
         let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
         Ok(MapOptions {
             variants,
             eps: self.eps,
             clamp_belief,
-            saturation: if self.saturation == "keep" { SaturationPolicy::Keep } else { SaturationPolicy::Skip },
-            poses: if self.poses == "truth" { PoseSource::Truth } else { PoseSource::Odometry },
+            saturation: if self.saturation == "keep" {
+                SaturationPolicy::Keep
+            } else {
+                SaturationPolicy::Skip
+            },
+            poses: if self.poses == "truth" {
+                PoseSource::Truth
+            } else {
+                PoseSource::Odometry
+            },
             cell_mm: self.cell_mm,
             cols,
             rows,

@@ -8,11 +8,11 @@ pub mod fuse;
 pub mod ir_table;
 pub mod ism_eval;
 pub mod local_maps;
-pub mod train;
 pub mod map;
 pub mod map_args;
-pub mod umbmark;
 pub mod simulate;
+pub mod train;
+pub mod umbmark;
 pub mod world_png;
 
 /// Occupancy-grid mapping for Khepera-class robots from 8 IR proximity sensors.

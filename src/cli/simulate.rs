@@ -134,9 +134,9 @@ pub fn summary_line(world: &World, s: &SimSummary) -> String {
 /// UMBmark-corrected odometry, and corrected odometry plus periodic correction.
 pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Result<String> {
     let umb = umbmark_calibration(&cfg.wheels, cfg.seed)?;
-    let policy = cfg
-        .recalibration
-        .unwrap_or_else(|| RecalibrationPolicy::with_threshold_mm(crate::odometry::DEFAULT_RECALIBRATE_MM));
+    let policy = cfg.recalibration.unwrap_or_else(|| {
+        RecalibrationPolicy::with_threshold_mm(crate::odometry::DEFAULT_RECALIBRATE_MM)
+    });
     let variants = [
         ("nominal", Calibration::nominal(), None),
         ("umbmark", umb, None),
@@ -162,7 +162,12 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
 /// UMBmark in the simulator with the default experiment, seeded from the run's seed.
 pub fn umbmark_calibration(wheels: &WheelParams, seed: u64) -> Result<Calibration> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x554d_424d_4152_4b00);
-    let report = umbmark(wheels, &Calibration::nominal(), &UmbmarkConfig::default(), &mut rng)?;
+    let report = umbmark(
+        wheels,
+        &Calibration::nominal(),
+        &UmbmarkConfig::default(),
+        &mut rng,
+    )?;
     Ok(report.calibration)
 }
 

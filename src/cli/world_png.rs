@@ -25,11 +25,21 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     if !(a.cell_mm.is_finite() && a.cell_mm > 0.0) {
-        return Err(Error::Usage(format!("--cell-mm must be positive, got {}", a.cell_mm)));
+        return Err(Error::Usage(format!(
+            "--cell-mm must be positive, got {}",
+            a.cell_mm
+        )));
     }
     let world = World::load(&a.world)?;
     let r = TruthRaster::of_world(&world, a.cell_mm);
     write_png(&a.out, &GreyImage::from_truth(&r.cells, r.cols, r.rows))?;
-    println!("{}: {} × {} px at {} mm/px -> {}", world.name, r.cols, r.rows, a.cell_mm, a.out.display());
+    println!(
+        "{}: {} × {} px at {} mm/px -> {}",
+        world.name,
+        r.cols,
+        r.rows,
+        a.cell_mm,
+        a.out.display()
+    );
     Ok(())
 }

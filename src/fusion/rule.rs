@@ -157,7 +157,10 @@ mod tests {
 
     #[test]
     fn inverse_round_trip_every_rule() {
-        for rule in FusionRule::all(2.0).into_iter().chain([FusionRule::PimPower { k: 0.5 }]) {
+        for rule in FusionRule::all(2.0)
+            .into_iter()
+            .chain([FusionRule::PimPower { k: 0.5 }])
+        {
             for i in 1..1000 {
                 let p = 0.001 + 0.998 * i as f32 / 1000.0;
                 let back = rule.j_inv(rule.j(p));
@@ -171,7 +174,13 @@ mod tests {
         for rule in FusionRule::all(2.0) {
             assert!(rule.j(0.5).abs() < 1e-6, "{rule}");
             for p in [0.01f32, 0.2, 0.37, 0.8, 0.99] {
-                assert!((fuse(rule, p, 1.0 - p) - 0.5).abs() < 1e-4, "{rule} {p}");
+                // J(p) + J(1 − p) is 0 up to f32 rounding of logit; pim-power's J⁻¹
+                // (|S|^(1/k), k = 2) is steep at 0 and magnifies that rounding.
+                assert!((fuse(rule, p, 1.0 - p) - 0.5).abs() < 2e-3, "{rule} {p}");
+                assert!(
+                    (rule.j(p) + rule.j(1.0 - p)).abs() < 1e-4 * rule.j(p).abs().max(1.0),
+                    "{rule} {p}"
+                );
                 assert!((fuse(rule, p, 0.5) - p).abs() < 1e-4, "{rule} {p}");
             }
         }

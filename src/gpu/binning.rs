@@ -5,13 +5,13 @@
 //! centres are inside the disc — found with the CPU reference's own test
 //! (`dx·dx + dy·dy > r·r` in f32, [`crate::fusion::cpu_mapper::fuse_stop`]), so the
 //! GPU fuses exactly the same cells whatever its compiler does with the arithmetic
-//! (fused multiply-add, reciprocal division). Then, per tile of
-//! [`TILE_W`] × [`TILE_H`] cells, the list of stops whose disc covers one of its
-//! cells, in log order (a counting sort by tile, stable in stop order).
+//! (fused multiply-add, reciprocal division). Then the list of tiles of
+//! [`TILE_W`] × [`TILE_H`] cells that hold at least one of those cells: the
+//! workgroups of the stop's dispatch.
 
 use crate::fusion::cpu_mapper::{FusionParams, MapStop};
 use crate::fusion::global_map::GlobalMap;
-use crate::gpu::layout::{GpuStop, TileWork, HIDDEN_PAD, TILE_H, TILE_W};
+use crate::gpu::layout::{pack_tile, GpuStop, HIDDEN_PAD, MAX_WORKGROUPS_PER_DIM, TILE_H, TILE_W};
 use crate::ism::network::Network;
 
 /// A batch of stops laid out for the fusion kernel.
@@ -21,17 +21,17 @@ pub struct Binned {
     pub stops: Vec<GpuStop>,
     /// Column spans `[first, one past last]` per stop and row (see [`GpuStop::span_base`]).
     pub spans: Vec<[u32; 2]>,
-    /// Tiles with at least one stop, row-major by tile.
-    pub tiles: Vec<TileWork>,
-    /// Concatenated per-tile stop lists (indices into `stops`), each in log order.
-    pub tile_stops: Vec<u32>,
+    /// Concatenated per-stop tile lists, packed with [`pack_tile`].
+    pub stop_tiles: Vec<u32>,
     /// (cell, stop) pairs inside a disc: the cell updates this batch performs.
     pub cell_updates: u64,
 }
 
 /// The CPU reference's disc test for one cell, split by axis: the cell with centre
-/// offsets dx = cx − x, dy = cy − y is inside iff !(dx·dx + dy·dy > r·r).
+/// offsets dx = cx − x, dy = cy − y is inside iff !(dx·dx + dy·dy > r·r). Written
+/// negated, as the reference's `if … > r * r { continue }` (the same answer for NaN).
 #[inline]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn inside(dx: f32, dy2: f32, r2: f32) -> bool {
     !(dx * dx + dy2 > r2)
 }
@@ -111,16 +111,8 @@ pub fn row_span(
     Some([lo as u32, hi as u32 + 1])
 }
 
-/// Tiles along x and y covering the map.
-pub fn tile_grid(map: &GlobalMap) -> (usize, usize) {
-    (
-        map.cols.div_ceil(TILE_W as usize),
-        map.rows.div_ceil(TILE_H as usize),
-    )
-}
-
 /// One stop's record: its pose, (cos θ, sin θ) by `f32::sin_cos` (as the CPU
-/// reference) and the sensor half of the first layer; no span table yet.
+/// reference) and the sensor half of the first layer; no spans or tiles yet.
 pub fn stop_record(net: &Network, stop: &MapStop) -> GpuStop {
     let pre_raw = net.stop_pre(&stop.sensors);
     let mut pre = [0.0f32; HIDDEN_PAD];
@@ -129,11 +121,14 @@ pub fn stop_record(net: &Network, stop: &MapStop) -> GpuStop {
     GpuStop {
         pos_mm: [stop.x_mm, stop.y_mm],
         cos_sin: [cos_t, sin_t],
-        pre,
+        pre: bytemuck::cast(pre),
         row0: 0,
         n_rows: 0,
         span_base: 0,
-        _pad: 0,
+        tile_base: 0,
+        n_tiles: 0,
+        groups_x: 1,
+        _pad: [0; 2],
     }
 }
 
@@ -145,18 +140,16 @@ pub fn bin_stops(
     stops: &[MapStop],
 ) -> Binned {
     let r = params.radius_mm;
-    let (tiles_x, tiles_y) = tile_grid(map);
     let tw = TILE_W as usize;
     let th = TILE_H as usize;
     let mut out = Binned {
         stops: Vec::with_capacity(stops.len()),
         ..Binned::default()
     };
-    // (tile id, stop) pairs in stop order.
-    let mut pairs: Vec<(u32, u32)> = Vec::new();
-    for (si, stop) in stops.iter().enumerate() {
+    for stop in stops {
         let mut rec = stop_record(net, stop);
         rec.span_base = out.spans.len() as u32;
+        rec.tile_base = out.stop_tiles.len() as u32;
         let cols = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols);
         let rows = map.axis_range(stop.y_mm, r, map.origin_mm[1], map.rows);
         if let (Some(cr), Some((r0, r1))) = (cols, rows) {
@@ -164,10 +157,10 @@ pub fn bin_stops(
             rec.n_rows = (r1 - r0 + 1) as u32;
             // Per tile row: the union of its rows' spans (an interval: the disc is convex).
             let mut band: Option<(usize, u32, u32)> = None;
-            let flush = |band: Option<(usize, u32, u32)>, pairs: &mut Vec<(u32, u32)>| {
+            let flush = |band: Option<(usize, u32, u32)>, tiles: &mut Vec<u32>| {
                 if let Some((ty, lo, hi)) = band {
                     for tx in lo as usize / tw..=(hi as usize - 1) / tw {
-                        pairs.push(((ty * tiles_x + tx) as u32, si as u32));
+                        tiles.push(pack_tile(tx, ty));
                     }
                 }
             };
@@ -180,43 +173,17 @@ pub fn bin_stops(
                 band = match band {
                     Some((bty, blo, bhi)) if bty == ty => Some((ty, blo.min(lo), bhi.max(hi))),
                     other => {
-                        flush(other, &mut pairs);
+                        flush(other, &mut out.stop_tiles);
                         Some((ty, lo, hi))
                     }
                 };
             }
-            flush(band, &mut pairs);
+            flush(band, &mut out.stop_tiles);
         }
+        rec.n_tiles = out.stop_tiles.len() as u32 - rec.tile_base;
+        rec.groups_x = rec.n_tiles.clamp(1, MAX_WORKGROUPS_PER_DIM);
         out.stops.push(rec);
     }
-    // Counting sort by tile, stable: each tile's list stays in log order.
-    let n_tiles = tiles_x * tiles_y;
-    let mut count = vec![0u32; n_tiles + 1];
-    for &(t, _) in &pairs {
-        count[t as usize + 1] += 1;
-    }
-    for t in 0..n_tiles {
-        count[t + 1] += count[t];
-    }
-    let mut next = count.clone();
-    out.tile_stops = vec![0; pairs.len()];
-    for &(t, s) in &pairs {
-        let slot = &mut next[t as usize];
-        out.tile_stops[*slot as usize] = s;
-        *slot += 1;
-    }
-    for t in 0..n_tiles {
-        let n = count[t + 1] - count[t];
-        if n > 0 {
-            out.tiles.push(TileWork {
-                tile_x: (t % tiles_x) as u32,
-                tile_y: (t / tiles_x) as u32,
-                start: count[t],
-                count: n,
-            });
-        }
-    }
-    debug_assert_eq!(tiles_y, n_tiles / tiles_x.max(1));
     out
 }
 
@@ -303,32 +270,40 @@ mod tests {
         }
     }
 
-    /// Every covered cell's tile lists its stop, once, and tile lists keep log order.
+    /// Every covered cell lies in one of its stop's tiles, listed once.
     #[test]
-    fn tile_lists_cover_discs_in_log_order() {
+    fn stop_tiles_cover_discs_once() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let map = GlobalMap::new(150, 90, 1.0, [0.0, 0.0]);
         let params = FusionParams::new(FusionRule::Bayes, PriorMode::None, 0.5, 1e-3, None, 40.0);
         let stops = random_stops(&mut rng, &map, 40);
         let b = bin_stops(&map, &zero_net(), &params, &stops);
-        let (tx, _) = tile_grid(&map);
         for (si, stop) in stops.iter().enumerate() {
+            let rec = b.stops[si];
+            let tiles =
+                &b.stop_tiles[rec.tile_base as usize..(rec.tile_base + rec.n_tiles) as usize];
+            let mut sorted = tiles.to_vec();
+            sorted.sort_unstable();
+            sorted.dedup();
+            assert_eq!(sorted.len(), tiles.len(), "stop {si}: a tile listed twice");
             let mask = observed_mask(&map, 40.0, std::slice::from_ref(stop));
-            for (i, _) in mask.iter().enumerate().filter(|(_, &m)| m) {
-                let (col, row) = (i % map.cols, i / map.cols);
-                let t = (row / TILE_H as usize) * tx + col / TILE_W as usize;
-                let tile = b
-                    .tiles
-                    .iter()
-                    .find(|w| (w.tile_y as usize) * tx + w.tile_x as usize == t)
-                    .expect("covered tile listed");
-                let list = &b.tile_stops[tile.start as usize..(tile.start + tile.count) as usize];
-                assert_eq!(list.iter().filter(|&&s| s as usize == si).count(), 1);
-            }
-        }
-        for w in &b.tiles {
-            let list = &b.tile_stops[w.start as usize..(w.start + w.count) as usize];
-            assert!(list.windows(2).all(|p| p[0] < p[1]));
+            let mut needed: Vec<u32> = mask
+                .iter()
+                .enumerate()
+                .filter(|(_, &m)| m)
+                .map(|(i, _)| {
+                    pack_tile(
+                        (i % map.cols) / TILE_W as usize,
+                        (i / map.cols) / TILE_H as usize,
+                    )
+                })
+                .collect();
+            needed.sort_unstable();
+            needed.dedup();
+            assert_eq!(
+                sorted, needed,
+                "stop {si}: tiles differ from the covered ones"
+            );
         }
     }
 }

@@ -31,10 +31,17 @@ impl GrowBuffer {
     pub fn reserve(&mut self, ctx: &GpuContext, bytes: u64) -> Result<()> {
         let need = bytes.max(MIN_BYTES);
         if need > self.buffer.size() {
-            let max = ctx.device.limits().max_storage_buffer_binding_size;
+            let limits = ctx.device.limits();
+            let max = if self.usage.contains(wgpu::BufferUsages::STORAGE) {
+                limits
+                    .max_storage_buffer_binding_size
+                    .min(limits.max_buffer_size)
+            } else {
+                limits.max_buffer_size
+            };
             if need > max {
                 return Err(Error::Gpu(format!(
-                    "{}: {need} bytes exceed the adapter's storage binding limit of {max} bytes",
+                    "{}: {need} bytes exceed the device's limit of {max} bytes",
                     self.label
                 )));
             }

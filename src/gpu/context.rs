@@ -55,9 +55,13 @@ fn choose_adapter(instance: &wgpu::Instance) -> Result<wgpu::Adapter> {
             ..Default::default()
         }))
         .map_err(|e| {
+            let chosen = std::env::var("WGPU_BACKEND")
+                .map(|b| format!(" with WGPU_BACKEND={b:?}"))
+                .unwrap_or_default();
             Error::NoAdapter(format!(
-                "{e} (backends {backends:?}; install a Vulkan driver, e.g. Mesa's lavapipe \
-                 `mesa-vulkan-drivers`, or use --backend cpu)"
+                "{e}{chosen}. Install a Vulkan driver (e.g. Mesa's lavapipe, package \
+                 mesa-vulkan-drivers), choose one with WGPU_BACKEND / {ADAPTER_NAME_ENV}, \
+                 or map with --backend cpu"
             ))
         }),
     }
@@ -75,10 +79,19 @@ impl GpuContext {
         let instance = instance();
         let adapter = choose_adapter(&instance)?;
         let info = adapter.get_info();
+        // WebGPU's default limits, with the adapter's own where larger maps or denser
+        // per-stop records need them (the map is one storage buffer).
+        let have = adapter.limits();
+        let limits = wgpu::Limits {
+            max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
+            max_buffer_size: have.max_buffer_size,
+            min_uniform_buffer_offset_alignment: have.min_uniform_buffer_offset_alignment,
+            ..wgpu::Limits::default()
+        };
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gridfuse"),
             required_features: wgpu::Features::empty(),
-            required_limits: wgpu::Limits::downlevel_defaults().using_resolution(adapter.limits()),
+            required_limits: limits,
             experimental_features: wgpu::ExperimentalFeatures::disabled(),
             memory_hints: wgpu::MemoryHints::Performance,
             trace: wgpu::Trace::Off,

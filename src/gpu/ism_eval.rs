@@ -1,29 +1,34 @@
 //! The network kernel on its own (`shaders/ism_eval.wgsl`): the ISM's output at
 //! world points of given stops. Used to check the GPU's network against the CPU
 //! (twin: [`crate::fusion::cpu_mapper::to_robot_frame`] + [`Network::eval_cell`]) and
-//! to draw local maps on the GPU.
+//! to draw local maps on the GPU. It runs the same generated network function and
+//! stop records as the fusion kernel.
 
-use crate::error::Result;
+use std::collections::HashMap;
+
+use bytemuck::Zeroable;
+
+use crate::error::{Error, Result};
 use crate::fusion::cpu_mapper::MapStop;
 use crate::gpu::binning::stop_record;
 use crate::gpu::buffers::{self, GrowBuffer};
 use crate::gpu::context::GpuContext;
 use crate::gpu::layout::{
-    overrides, EvalPoint, FuseParams, GpuStop, Kernel, NetUniform, EVAL_WORKGROUP,
-    MAX_WORKGROUPS_PER_DIM,
+    EvalPoint, FuseParams, GpuStop, Kernel, EVAL_WORKGROUP, MAX_WORKGROUPS_PER_DIM,
 };
-use crate::gpu::mapper::kernel_module;
+use crate::gpu::mapper::{kernel_module, kernel_pipeline, weight_bits};
 use crate::ism::network::Network;
-use bytemuck::Zeroable;
 
 /// Evaluates the network on the GPU at many points; build once, reuse.
 #[derive(Debug)]
 pub struct GpuIsm {
     ctx: GpuContext,
+    module: wgpu::ShaderModule,
     bind_layout: wgpu::BindGroupLayout,
-    pipeline: wgpu::ComputePipeline,
+    pipeline_layout: wgpu::PipelineLayout,
+    /// One pipeline per network (weights as bits).
+    pipelines: HashMap<Vec<u32>, wgpu::ComputePipeline>,
     params_buf: wgpu::Buffer,
-    net_buf: wgpu::Buffer,
     stops_buf: GrowBuffer,
     points_buf: GrowBuffer,
     out_buf: GrowBuffer,
@@ -38,43 +43,22 @@ impl GpuIsm {
             label: Some("gridfuse.ism_eval"),
             entries: &[
                 buffers::uniform(0),
-                buffers::uniform(1),
+                buffers::storage_ro(1),
                 buffers::storage_ro(2),
-                buffers::storage_ro(3),
-                buffers::buffer_entry(4, wgpu::BufferBindingType::Storage { read_only: false }),
+                buffers::buffer_entry(3, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
         });
-        let layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
             label: Some("gridfuse.ism_eval"),
             bind_group_layouts: &[Some(&bind_layout)],
             immediate_size: 0,
         });
-        // The rule overrides are unused by this kernel but must have values.
-        let constants = [(overrides::RULE, 0.0), (overrides::BELIEF_CLAMP, 0.0)];
-        let pipeline = ctx.checked("building the network pipeline", || {
-            dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("gridfuse.ism_eval"),
-                layout: Some(&layout),
-                module: &module,
-                entry_point: Some(Kernel::IsmEval.entry_point()),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &constants,
-                    zero_initialize_workgroup_memory: false,
-                },
-                cache: None,
-            })
-        })?;
         let storage = wgpu::BufferUsages::STORAGE;
         Ok(GpuIsm {
             params_buf: buffers::uniform_buffer(
                 ctx,
                 "gridfuse.ism_eval.params",
                 std::mem::size_of::<FuseParams>() as u64,
-            ),
-            net_buf: buffers::uniform_buffer(
-                ctx,
-                "gridfuse.ism_eval.net",
-                std::mem::size_of::<NetUniform>() as u64,
             ),
             stops_buf: GrowBuffer::new(ctx, "gridfuse.ism_eval.stops", storage),
             points_buf: GrowBuffer::new(ctx, "gridfuse.ism_eval.points", storage),
@@ -84,8 +68,10 @@ impl GpuIsm {
                 storage | wgpu::BufferUsages::COPY_SRC,
             ),
             ctx: ctx.clone(),
+            module,
             bind_layout,
-            pipeline,
+            pipeline_layout,
+            pipelines: HashMap::new(),
         })
     }
 
@@ -103,15 +89,32 @@ impl GpuIsm {
             .enumerate()
             .find(|(_, (s, _))| *s >= stops.len())
         {
-            return Err(crate::Error::Usage(format!(
+            return Err(Error::Usage(format!(
                 "point {i} names stop {s}, but there are {} stops",
                 stops.len()
             )));
+        }
+        if !net.is_finite() {
+            return Err(Error::Usage("network weights are not all finite".into()));
         }
         if points.is_empty() {
             return Ok(Vec::new());
         }
         let ctx = self.ctx.clone();
+        let key = weight_bits(net);
+        if !self.pipelines.contains_key(&key) {
+            let p = kernel_pipeline(
+                &ctx,
+                Kernel::IsmEval,
+                &self.module,
+                &self.pipeline_layout,
+                net,
+                0,
+                false,
+            )?;
+            self.pipelines.clear(); // keep one network's pipeline
+            self.pipelines.insert(key.clone(), p);
+        }
         // The stop records (pre, cos/sin) exactly as the fusion kernel gets them.
         let recs: Vec<GpuStop> = stops.iter().map(|s| stop_record(net, s)).collect();
         let pts: Vec<EvalPoint> = points
@@ -132,26 +135,21 @@ impl GpuIsm {
         };
         ctx.queue
             .write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&fp));
-        ctx.queue.write_buffer(
-            &self.net_buf,
-            0,
-            bytemuck::bytes_of(&NetUniform::from_network(net)),
-        );
         self.stops_buf.write(&ctx, bytemuck::cast_slice(&recs))?;
         self.points_buf.write(&ctx, bytemuck::cast_slice(&pts))?;
         let out_bytes = u64::from(n) * 4;
         self.out_buf.reserve(&ctx, out_bytes)?;
         let readback = buffers::readback_buffer(&ctx, "gridfuse.ism_eval.readback", out_bytes);
+        let pipeline = &self.pipelines[&key];
         let submission = ctx.checked("evaluating the network", || {
             let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("gridfuse.ism_eval"),
                 layout: &self.bind_layout,
                 entries: &[
                     entry(0, &self.params_buf),
-                    entry(1, &self.net_buf),
-                    entry(2, self.stops_buf.buffer()),
-                    entry(3, self.points_buf.buffer()),
-                    entry(4, self.out_buf.buffer()),
+                    entry(1, self.stops_buf.buffer()),
+                    entry(2, self.points_buf.buffer()),
+                    entry(3, self.out_buf.buffer()),
                 ],
             });
             let mut enc = ctx
@@ -164,7 +162,7 @@ impl GpuIsm {
                     label: Some("gridfuse.ism_eval"),
                     timestamp_writes: None,
                 });
-                pass.set_pipeline(&self.pipeline);
+                pass.set_pipeline(pipeline);
                 pass.set_bind_group(0, &bind, &[]);
                 pass.dispatch_workgroups(gx, gy, 1);
             }

@@ -1,21 +1,31 @@
 //! Data shared between the CPU and the WGSL kernels: `#[repr(C)]` + `bytemuck::Pod`
 //! structs whose WGSL twins live in `shaders/layout.wgsl`, the constants fed into the
-//! shaders, and the assembly of each kernel's source.
+//! shaders, the network's weights as pipeline-overridable constants, and the assembly
+//! of each kernel's source.
 //!
 //! This module does not depend on wgpu: the layout test (`tests/gpu_shaders.rs`)
 //! parses the assembled WGSL with naga and checks every struct's member offsets
 //! and size against [`std::mem::offset_of!`] / [`std::mem::size_of`] here.
+//!
+//! Why the weights are override constants and the network function is generated
+//! here, unrolled: on Mesa's llvmpipe (lavapipe) every uniform- or storage-buffer
+//! read in a kernel is a per-lane gather, while an override becomes an immediate
+//! operand. Measured on the paper's workload (1000 stops, 800 × 800 cells, 2 cores):
+//! 1.17 CPU-s per map with the weights in a uniform buffer, 0.91 with them as
+//! constants. One pipeline per network (and rule) is built and cached.
 
 use bytemuck::{Pod, Zeroable};
 
-use crate::constants::{ISM_HIDDEN, ISM_INPUTS, N_SENSORS};
+use crate::constants::{ISM_HIDDEN, N_SENSORS};
 use crate::fusion::rule::FusionRule;
 use crate::ism::network::Network;
 
-/// Tile (= workgroup) width of the fusion kernel, cells.
-pub const TILE_W: u32 = 16;
+/// Tile (= workgroup) width of the fusion kernel, cells. 8 × 8 measured fastest on
+/// lavapipe (CPU-s per 1000-stop map: 8×8 0.72, 16×8 0.74, 16×16 0.81, 32×8 0.81,
+/// 8×4 0.93, 4×4 1.34): smaller tiles hug the disc, smaller workgroups cost more.
+pub const TILE_W: u32 = 8;
 /// Tile (= workgroup) height of the fusion kernel, cells.
-pub const TILE_H: u32 = 16;
+pub const TILE_H: u32 = 8;
 /// Workgroup size of the network-evaluation kernel, invocations.
 pub const EVAL_WORKGROUP: u32 = 64;
 /// Hidden units padded to a multiple of 4 (vec4 groups in uniform buffers).
@@ -24,8 +34,10 @@ pub const HIDDEN_PAD: usize = ISM_HIDDEN.div_ceil(4) * 4;
 pub const HIDDEN_VEC4: usize = HIDDEN_PAD / 4;
 /// Most workgroups a dispatch may have along one dimension (WebGPU's default limit).
 pub const MAX_WORKGROUPS_PER_DIM: u32 = 65_535;
+/// Largest tile index along one axis (tiles are packed as x | y << 16).
+pub const MAX_TILES_PER_AXIS: usize = 1 << 16;
 
-/// Per-dispatch constants of the fusion and evaluation kernels (uniform buffer).
+/// Per-map constants of the kernels (uniform buffer).
 ///
 /// WGSL twin: `struct FuseParams` in `shaders/layout.wgsl`.
 #[repr(C)]
@@ -41,9 +53,9 @@ pub struct FuseParams {
     pub cols: u32,
     /// Map rows (along y).
     pub rows: u32,
-    /// Workgroups along x in the current dispatch (to flatten a 2-D dispatch).
+    /// Workgroups along x of the current dispatch (network kernel: to flatten 2-D).
     pub groups_x: u32,
-    /// Number of work items (tiles or points) in the current dispatch.
+    /// Work items of the current dispatch (network kernel: points).
     pub n_items: u32,
     /// Input clamp ε: outputs are clamped to [ε, 1 − ε].
     pub eps: f32,
@@ -58,35 +70,8 @@ pub struct FuseParams {
     pub _pad: [f32; 3],
 }
 
-/// The position half of the network's first layer and its second layer (uniform buffer).
-///
-/// WGSL twin: `struct NetUniform`. The sensor half (inputs f0..f7) and b1 are folded
-/// into each stop's `pre` ([`GpuStop::pre`]).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
-pub struct NetUniform {
-    /// `w_pos[j] = w1[j][8..12]`: weights of (f8, f9, f10, f11) for hidden unit j.
-    pub w_pos: [[f32; 4]; ISM_HIDDEN],
-    /// Output weights w2, zero-padded to vec4 groups.
-    pub w2: [[f32; 4]; HIDDEN_VEC4],
-    /// Output bias b2 in `.x`; the rest is padding.
-    pub b2: [f32; 4],
-}
-
-impl NetUniform {
-    /// Packs a network's per-cell weights.
-    pub fn from_network(net: &Network) -> Self {
-        let mut u = NetUniform::zeroed();
-        for j in 0..ISM_HIDDEN {
-            u.w_pos[j].copy_from_slice(&net.w1[j][N_SENSORS..ISM_INPUTS]);
-            u.w2[j / 4][j % 4] = net.w2[j];
-        }
-        u.b2[0] = net.b2;
-        u
-    }
-}
-
-/// One stop as the kernels see it (storage buffer, one per stop).
+/// One stop as the kernels see it: a uniform block per dispatch in the fusion kernel
+/// (bound with a dynamic offset), an array element in the network kernel.
 ///
 /// WGSL twin: `struct GpuStop`.
 #[repr(C)]
@@ -96,31 +81,28 @@ pub struct GpuStop {
     pub pos_mm: [f32; 2],
     /// (cos θ, sin θ) of the heading, computed on the CPU with `f32::sin_cos`.
     pub cos_sin: [f32; 2],
-    /// Sensor half of the first layer, `Network::stop_pre`, zero-padded.
-    pub pre: [f32; HIDDEN_PAD],
+    /// Sensor half of the first layer, `Network::stop_pre`, zero-padded, in vec4s.
+    pub pre: [[f32; 4]; HIDDEN_VEC4],
     /// First map row of this stop's span table.
     pub row0: u32,
     /// Rows in the span table (0: the disc misses the map).
     pub n_rows: u32,
     /// Index of row `row0`'s span in the span buffer.
     pub span_base: u32,
-    pub _pad: u32,
+    /// Index of this stop's first tile in the tile buffer.
+    pub tile_base: u32,
+    /// Tiles (workgroups) this stop's disc covers.
+    pub n_tiles: u32,
+    /// Workgroups along x of this stop's dispatch (the rest go along y).
+    pub groups_x: u32,
+    pub _pad: [u32; 2],
 }
 
-/// A tile of the fusion kernel's work list: which stops (in log order) touch it.
-///
-/// WGSL twin: `struct TileWork`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Pod, Zeroable)]
-pub struct TileWork {
-    /// Tile column (cells `tile_x·TILE_W ..`).
-    pub tile_x: u32,
-    /// Tile row (cells `tile_y·TILE_H ..`).
-    pub tile_y: u32,
-    /// First entry of this tile's stop list in the tile-stop buffer.
-    pub start: u32,
-    /// Entries in this tile's stop list.
-    pub count: u32,
+impl GpuStop {
+    /// The `pre` values as a flat array (hidden unit j at index j).
+    pub fn pre_flat(&self) -> [f32; HIDDEN_PAD] {
+        bytemuck::cast(self.pre)
+    }
 }
 
 /// One point of the network-evaluation kernel: a stop and a world position.
@@ -136,14 +118,21 @@ pub struct EvalPoint {
     pub _pad: u32,
 }
 
+/// Packs a tile's (x, y) index for the tile buffer.
+#[inline]
+pub fn pack_tile(tx: usize, ty: usize) -> u32 {
+    debug_assert!(tx < MAX_TILES_PER_AXIS && ty < MAX_TILES_PER_AXIS);
+    (tx as u32) | ((ty as u32) << 16)
+}
+
 /// The kernels in `shaders/`, one WGSL file each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kernel {
     /// `shaders/ism_eval.wgsl`: the network at given world points of given stops.
     /// CPU twin: [`crate::fusion::cpu_mapper::to_robot_frame`] + [`Network::eval_cell`].
     IsmEval,
-    /// `shaders/fuse.wgsl`: the rotated fusion of many stops into the global map.
-    /// CPU twin: [`crate::fusion::cpu_mapper::fuse_stops`].
+    /// `shaders/fuse.wgsl`: the rotated fusion of one stop into the global map.
+    /// CPU twin: [`crate::fusion::cpu_mapper::fuse_stop`].
     Fuse,
 }
 
@@ -182,12 +171,77 @@ pub const SHARED_SOURCES: [(&str, &str); 3] = [
     ("rules.wgsl", include_str!("../../shaders/rules.wgsl")),
 ];
 
-/// Names of the pipeline-overridable constants (WGSL `override`), set per pipeline.
+/// Names of the pipeline-overridable constants (WGSL `override`) other than the
+/// network's weights ([`network_overrides`]).
 pub mod overrides {
     /// `u32`: the fusion rule's id ([`crate::fusion::FusionRule::id`]).
     pub const RULE: &str = "RULE";
     /// `bool`: apply the belief clamp after each update.
     pub const BELIEF_CLAMP: &str = "BELIEF_CLAMP";
+}
+
+/// Override name of w1[j][k] (k ≥ 8: the position inputs only).
+fn w1_name(j: usize, k: usize) -> String {
+    format!("ISM_W1_{j}_{k}")
+}
+
+/// Override name of w2[j].
+fn w2_name(j: usize) -> String {
+    format!("ISM_W2_{j}")
+}
+
+const B2_NAME: &str = "ISM_B2";
+
+/// The per-cell weights of `net` as (override name, value) pairs: `w1[j][8..12]`,
+/// `w2[j]` and `b2`. (The sensor half of w1 and b1 go into each stop's `pre`.)
+pub fn network_overrides(net: &Network) -> Vec<(String, f64)> {
+    let mut v = Vec::with_capacity(ISM_HIDDEN * 5 + 1);
+    for j in 0..ISM_HIDDEN {
+        for k in N_SENSORS..N_SENSORS + 4 {
+            v.push((w1_name(j, k), f64::from(net.w1[j][k])));
+        }
+        v.push((w2_name(j), f64::from(net.w2[j])));
+    }
+    v.push((B2_NAME.to_string(), f64::from(net.b2)));
+    v
+}
+
+/// The network's per-cell half, generated unrolled over the hidden units with the
+/// weights as overrides. CPU twin: [`Network::eval_with_pre`], same operation order:
+/// `out = b2; out += w2[j]·σ(pre[j] + (w·f8 + w·f9 + w·f10 + w·f11))` for j in order.
+pub fn network_wgsl() -> String {
+    let comp = ["x", "y", "z", "w"];
+    let mut s = String::from(
+        "// Generated by src/gpu/layout.rs (network_wgsl): the per-cell half of the\n\
+         // network, weights as overrides (CPU twin: Network::eval_with_pre).\n",
+    );
+    for j in 0..ISM_HIDDEN {
+        for k in N_SENSORS..N_SENSORS + 4 {
+            s.push_str(&format!("override {}: f32;\n", w1_name(j, k)));
+        }
+        s.push_str(&format!("override {}: f32;\n", w2_name(j)));
+    }
+    s.push_str(&format!("override {B2_NAME}: f32;\n\n"));
+    s.push_str(
+        "// The network's output for a stop's `pre` at position features pf = (f8, f9, f10, f11).\n\
+         fn ism_output(pre: array<vec4<f32>, HIDDEN_VEC4>, pf: vec4<f32>) -> f32 {\n",
+    );
+    s.push_str(&format!("    var out = {B2_NAME};\n"));
+    for j in 0..ISM_HIDDEN {
+        let w: Vec<String> = (N_SENSORS..N_SENSORS + 4).map(|k| w1_name(j, k)).collect();
+        s.push_str(&format!(
+            "    out += {} * sigmoid(pre[{}].{} + ({} * pf.x + {} * pf.y + {} * pf.z + {} * pf.w));\n",
+            w2_name(j),
+            j / 4,
+            comp[j % 4],
+            w[0],
+            w[1],
+            w[2],
+            w[3]
+        ));
+    }
+    s.push_str("    return sigmoid(out);\n}\n");
+    s
 }
 
 /// The generated WGSL prelude: every constant the shaders share with Rust.
@@ -217,12 +271,13 @@ pub fn prelude() -> String {
 }
 
 /// The pieces of one kernel's source, in order, as (file name, text): the generated
-/// prelude (named `src/gpu/layout.rs`), the shared files, then the kernel's own file.
+/// prelude, the shared files, the generated network, then the kernel's own file.
 pub fn kernel_parts(kernel: Kernel) -> Vec<(String, String)> {
     let mut parts = vec![("src/gpu/layout.rs (prelude)".to_string(), prelude())];
     for (name, src) in SHARED_SOURCES {
         parts.push((format!("shaders/{name}"), src.to_string()));
     }
+    parts.push(("src/gpu/layout.rs (network)".to_string(), network_wgsl()));
     parts.push((
         format!("shaders/{}", kernel.file_name()),
         kernel.body().to_string(),
@@ -260,9 +315,10 @@ pub fn locate_line(kernel: Kernel, line: usize) -> (String, usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::constants::ISM_INPUTS;
 
     #[test]
-    fn net_uniform_packs_position_weights_and_output_layer() {
+    fn network_overrides_name_every_per_cell_weight_once() {
         let mut net = Network {
             w1: [[0.0; ISM_INPUTS]; ISM_HIDDEN],
             b1: [0.0; ISM_HIDDEN],
@@ -275,10 +331,20 @@ mod tests {
             }
             net.w2[j] = j as f32 + 0.5;
         }
-        let u = NetUniform::from_network(&net);
-        assert_eq!(u.w_pos[3], [308.0, 309.0, 310.0, 311.0]);
-        assert_eq!(u.w2[2], [8.5, 9.5, 0.0, 0.0]);
-        assert_eq!(u.b2, [0.25, 0.0, 0.0, 0.0]);
+        let o = network_overrides(&net);
+        assert_eq!(o.len(), ISM_HIDDEN * 5 + 1);
+        let get = |n: &str| o.iter().find(|(k, _)| k == n).map(|(_, v)| *v);
+        assert_eq!(get("ISM_W1_3_10"), Some(310.0));
+        assert_eq!(get("ISM_W2_9"), Some(9.5));
+        assert_eq!(get("ISM_B2"), Some(0.25));
+        let wgsl = network_wgsl();
+        for (name, _) in &o {
+            assert_eq!(
+                wgsl.matches(&format!("override {name}: f32;")).count(),
+                1,
+                "{name}"
+            );
+        }
     }
 
     #[test]
@@ -287,6 +353,13 @@ mod tests {
         assert!(p.contains("const RULE_BAYES: u32 = 0u;"));
         assert!(p.contains("const RULE_PIM_POWER: u32 = 3u;"));
         assert!(p.contains("const PI: f32 = 3.1415927;"));
+    }
+
+    #[test]
+    fn pre_flat_is_hidden_unit_order() {
+        let mut s = GpuStop::zeroed();
+        s.pre[2][1] = 9.0;
+        assert_eq!(s.pre_flat()[9], 9.0);
     }
 
     #[test]

@@ -1,12 +1,25 @@
 //! The GPU mapper: fuses stops into a [`GlobalMap`] with `shaders/fuse.wgsl`, giving
 //! the J-sums of [`crate::fusion::cpu_mapper::fuse_stops`] (the reference).
 //!
-//! Per call: the map's J-sums go up once into an r32float storage texture, the stops
-//! are binned on the CPU into tiles ([`crate::gpu::binning`]), up to
-//! [`GpuMapper::max_stops_per_batch`] stops are fused per submit by one dispatch
-//! (each invocation applies its tile's stops in log order in a register, so the
-//! belief clamp sees the CPU's order), and the map comes back once. Pipelines
-//! (one per rule × belief clamp), buffers and the texture are reused across calls.
+//! Per call: the map's J-sums go up once into a storage buffer, the stops are laid
+//! out on the CPU ([`crate::gpu::binning`]: per-stop network half, disc spans,
+//! covered tiles), and up to [`GpuMapper::max_stops_per_batch`] stops are fused per
+//! submit, one dispatch per stop in log order (so the belief clamp sees the CPU's
+//! order and overlapping discs never race); the map comes back once. Pipelines (one
+//! per network × rule × belief clamp), buffers are built once and reused.
+//!
+//! Design measurements (lavapipe on 2 cores, 1000 stops on 800 × 800 cells of 1 mm,
+//! CPU-seconds of the driver's threads per map; see the report of issue 6):
+//! - one dispatch per stop with the stop in a uniform block at a dynamic offset:
+//!   0.73, against 0.95 for one dispatch over tiles that loop over their stop lists
+//!   (llvmpipe gathers every storage read lane by lane; per-dispatch data is cheaper);
+//! - the map in a storage buffer: 0.65, against 0.72 as an r32float storage texture
+//!   (an image access adds per-lane texel addressing and bounds checks; the buffer
+//!   is also `GlobalMap::sum` byte for byte, no row padding on the way back);
+//! - workgroups of 8 × 8 cells (see [`crate::gpu::layout::TILE_W`]); 91 % of the
+//!   lanes then do useful work on the paper's workload;
+//! - the price of one dispatch per stop: about 65 µs each on lavapipe (its thread
+//!   pool wakes and joins per dispatch), 65 ms of a 0.37 s map.
 
 use std::collections::HashMap;
 
@@ -17,7 +30,8 @@ use crate::gpu::binning::{bin_stops, Binned};
 use crate::gpu::buffers::{self, GrowBuffer};
 use crate::gpu::context::GpuContext;
 use crate::gpu::layout::{
-    kernel_source, overrides, FuseParams, Kernel, NetUniform, MAX_WORKGROUPS_PER_DIM,
+    kernel_source, network_overrides, overrides, FuseParams, GpuStop, Kernel, MAX_TILES_PER_AXIS,
+    MAX_WORKGROUPS_PER_DIM, TILE_H, TILE_W,
 };
 use crate::ism::network::Network;
 
@@ -26,22 +40,25 @@ use crate::ism::network::Network;
 pub struct FuseStats {
     /// (cell, stop) pairs with the cell centre inside the stop's disc: cell updates.
     pub cell_updates: u64,
-    /// (tile, stop) pairs dispatched (each runs one workgroup-wide step).
-    pub tile_stop_pairs: u64,
+    /// Workgroups run, one per (tile, stop) pair: `cell_updates / (workgroups · 64)`
+    /// is the share of lanes doing useful work.
+    pub workgroups: u64,
+    /// Dispatches (stops whose disc meets the map).
+    pub dispatches: u64,
     /// Submits (batches of stops).
     pub batches: u32,
 }
 
-/// The global map's J-sums on the GPU, with the buffer it is read back through.
-#[derive(Debug)]
-struct MapTexture {
-    cols: u32,
-    rows: u32,
-    texture: wgpu::Texture,
-    view: wgpu::TextureView,
-    readback: wgpu::Buffer,
-    padded_row_bytes: u32,
+/// Pipelines are specialised by rule, belief clamp and network weights.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+struct PipelineKey {
+    rule: u32,
+    clamp: bool,
+    weights: Vec<u32>,
 }
+
+/// Cached pipelines kept at most (a new network beyond this clears the cache).
+const MAX_PIPELINES: usize = 32;
 
 /// Fuses stops on the GPU; build once, call [`GpuMapper::fuse`] many times.
 #[derive(Debug)]
@@ -50,14 +67,15 @@ pub struct GpuMapper {
     module: wgpu::ShaderModule,
     bind_layout: wgpu::BindGroupLayout,
     pipeline_layout: wgpu::PipelineLayout,
-    pipelines: HashMap<(u32, bool), wgpu::ComputePipeline>,
+    pipelines: HashMap<PipelineKey, wgpu::ComputePipeline>,
     params_buf: wgpu::Buffer,
-    net_buf: wgpu::Buffer,
+    /// Stop records, one per `stop_stride` bytes (the dynamic-offset alignment).
     stops_buf: GrowBuffer,
+    stop_stride: usize,
     tiles_buf: GrowBuffer,
-    tile_stops_buf: GrowBuffer,
     spans_buf: GrowBuffer,
-    map_tex: Option<MapTexture>,
+    map_buf: GrowBuffer,
+    readback: Option<wgpu::Buffer>,
     /// Stops fused per submit (more stops are split into several submits, in order).
     pub max_stops_per_batch: usize,
 }
@@ -74,30 +92,76 @@ pub(crate) fn kernel_module(ctx: &GpuContext, kernel: Kernel) -> Result<wgpu::Sh
     })
 }
 
+/// Builds `kernel`'s pipeline for a network, rule and belief clamp.
+pub(crate) fn kernel_pipeline(
+    ctx: &GpuContext,
+    kernel: Kernel,
+    module: &wgpu::ShaderModule,
+    layout: &wgpu::PipelineLayout,
+    net: &Network,
+    rule: u32,
+    clamp: bool,
+) -> Result<wgpu::ComputePipeline> {
+    let mut named = network_overrides(net);
+    named.push((overrides::RULE.to_string(), f64::from(rule)));
+    named.push((
+        overrides::BELIEF_CLAMP.to_string(),
+        if clamp { 1.0 } else { 0.0 },
+    ));
+    let constants: Vec<(&str, f64)> = named.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+    ctx.checked(
+        &format!("building the pipeline of shaders/{}", kernel.file_name()),
+        || {
+            ctx.device
+                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(kernel.file_name()),
+                    layout: Some(layout),
+                    module,
+                    entry_point: Some(kernel.entry_point()),
+                    compilation_options: wgpu::PipelineCompilationOptions {
+                        constants: &constants,
+                        zero_initialize_workgroup_memory: false,
+                    },
+                    cache: None,
+                })
+        },
+    )
+}
+
+/// The bit patterns of a network's weights, as a cache key.
+pub(crate) fn weight_bits(net: &Network) -> Vec<u32> {
+    network_overrides(net)
+        .iter()
+        .map(|(_, v)| (*v as f32).to_bits())
+        .collect()
+}
+
 impl GpuMapper {
     /// Compiles the fusion kernel and allocates the reusable buffers.
     pub fn new(ctx: &GpuContext) -> Result<GpuMapper> {
         let module = kernel_module(ctx, Kernel::Fuse)?;
         let dev = &ctx.device;
+        let align = dev.limits().min_uniform_buffer_offset_alignment as usize;
+        let stop_stride = std::mem::size_of::<GpuStop>().div_ceil(align) * align;
         let bind_layout = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("gridfuse.fuse"),
             entries: &[
                 buffers::uniform(0),
-                buffers::uniform(1),
-                buffers::storage_ro(2),
-                buffers::storage_ro(3),
-                buffers::storage_ro(4),
-                buffers::storage_ro(5),
                 wgpu::BindGroupLayoutEntry {
-                    binding: 6,
+                    binding: 1,
                     visibility: wgpu::ShaderStages::COMPUTE,
-                    ty: wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::ReadWrite,
-                        format: wgpu::TextureFormat::R32Float,
-                        view_dimension: wgpu::TextureViewDimension::D2,
+                    ty: wgpu::BindingType::Buffer {
+                        ty: wgpu::BufferBindingType::Uniform,
+                        has_dynamic_offset: true,
+                        min_binding_size: wgpu::BufferSize::new(
+                            std::mem::size_of::<GpuStop>() as u64
+                        ),
                     },
                     count: None,
                 },
+                buffers::storage_ro(2),
+                buffers::storage_ro(3),
+                buffers::buffer_entry(4, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
         });
         let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -112,21 +176,21 @@ impl GpuMapper {
                 "gridfuse.fuse.params",
                 std::mem::size_of::<FuseParams>() as u64,
             ),
-            net_buf: buffers::uniform_buffer(
-                ctx,
-                "gridfuse.fuse.net",
-                std::mem::size_of::<NetUniform>() as u64,
-            ),
-            stops_buf: GrowBuffer::new(ctx, "gridfuse.fuse.stops", storage),
-            tiles_buf: GrowBuffer::new(ctx, "gridfuse.fuse.tiles", storage),
-            tile_stops_buf: GrowBuffer::new(ctx, "gridfuse.fuse.tile_stops", storage),
+            stops_buf: GrowBuffer::new(ctx, "gridfuse.fuse.stops", wgpu::BufferUsages::UNIFORM),
+            stop_stride,
+            tiles_buf: GrowBuffer::new(ctx, "gridfuse.fuse.stop_tiles", storage),
             spans_buf: GrowBuffer::new(ctx, "gridfuse.fuse.spans", storage),
+            map_buf: GrowBuffer::new(
+                ctx,
+                "gridfuse.fuse.map",
+                storage | wgpu::BufferUsages::COPY_SRC,
+            ),
+            readback: None,
             ctx: ctx.clone(),
             module,
             bind_layout,
             pipeline_layout,
             pipelines: HashMap::new(),
-            map_tex: None,
             max_stops_per_batch: 4096,
         })
     }
@@ -136,32 +200,30 @@ impl GpuMapper {
         &self.ctx
     }
 
-    /// Builds (once) the pipeline for `params`' rule and belief clamp. Building is
-    /// slow on software adapters (the driver compiles the kernel); call this to warm up.
-    pub fn prepare(&mut self, params: &FusionParams) -> Result<()> {
-        let key = (params.rule.id(), params.clamp_sum.is_some());
+    /// Builds (once) the pipeline for this network, rule and belief clamp: the driver
+    /// compiles the kernel then (tens of milliseconds on lavapipe). [`GpuMapper::fuse`]
+    /// calls it; call it first to keep the compile out of a timing.
+    pub fn prepare(&mut self, net: &Network, params: &FusionParams) -> Result<()> {
+        let key = PipelineKey {
+            rule: params.rule.id(),
+            clamp: params.clamp_sum.is_some(),
+            weights: weight_bits(net),
+        };
         if self.pipelines.contains_key(&key) {
             return Ok(());
         }
-        let constants = [
-            (overrides::RULE, f64::from(key.0)),
-            (overrides::BELIEF_CLAMP, if key.1 { 1.0 } else { 0.0 }),
-        ];
-        let pipeline = self.ctx.checked("building the fusion pipeline", || {
-            self.ctx
-                .device
-                .create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                    label: Some("gridfuse.fuse"),
-                    layout: Some(&self.pipeline_layout),
-                    module: &self.module,
-                    entry_point: Some(Kernel::Fuse.entry_point()),
-                    compilation_options: wgpu::PipelineCompilationOptions {
-                        constants: &constants,
-                        zero_initialize_workgroup_memory: false,
-                    },
-                    cache: None,
-                })
-        })?;
+        let pipeline = kernel_pipeline(
+            &self.ctx,
+            Kernel::Fuse,
+            &self.module,
+            &self.pipeline_layout,
+            net,
+            key.rule,
+            key.clamp,
+        )?;
+        if self.pipelines.len() >= MAX_PIPELINES {
+            self.pipelines.clear();
+        }
         self.pipelines.insert(key, pipeline);
         Ok(())
     }
@@ -181,75 +243,65 @@ impl GpuMapper {
         if map.sum.is_empty() {
             return Ok(stats);
         }
-        self.prepare(params)?;
-        self.ensure_texture(map.cols, map.rows)?;
-        let tex = self.map_tex.as_ref().expect("texture just ensured");
-        self.ctx.queue.write_texture(
-            wgpu::TexelCopyTextureInfo {
-                texture: &tex.texture,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            bytemuck::cast_slice(&map.sum),
-            wgpu::TexelCopyBufferLayout {
-                offset: 0,
-                bytes_per_row: Some(tex.cols * 4),
-                rows_per_image: Some(tex.rows),
-            },
-            tex_extent(tex),
-        );
-        self.ctx.queue.write_buffer(
-            &self.net_buf,
-            0,
-            bytemuck::bytes_of(&NetUniform::from_network(net)),
-        );
-        let batch = self.max_stops_per_batch.max(1);
-        for chunk in stops.chunks(batch) {
+        self.prepare(net, params)?;
+        let ctx = self.ctx.clone();
+        self.map_buf.write(&ctx, bytemuck::cast_slice(&map.sum))?;
+        let fp = fuse_params(map, params, 1, 0);
+        ctx.queue
+            .write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&fp));
+        let key = PipelineKey {
+            rule: params.rule.id(),
+            clamp: params.clamp_sum.is_some(),
+            weights: weight_bits(net),
+        };
+        for chunk in stops.chunks(self.max_stops_per_batch.max(1)) {
             let binned = bin_stops(map, net, params, chunk);
             stats.cell_updates += binned.cell_updates;
-            stats.tile_stop_pairs += binned.tile_stops.len() as u64;
+            stats.workgroups += binned.stop_tiles.len() as u64;
             stats.batches += 1;
-            self.dispatch(map, params, &binned)?;
+            stats.dispatches += self.dispatch(&key, &binned)?;
         }
+        // The queue runs submits in order: the read-back follows every batch.
         self.read_back(map)?;
         Ok(stats)
     }
 
-    /// Uploads one binned batch and fuses it (one submit).
-    fn dispatch(&mut self, map: &GlobalMap, params: &FusionParams, b: &Binned) -> Result<()> {
-        if b.tiles.is_empty() {
-            return Ok(());
+    /// Uploads one binned batch and fuses it: one submit, one dispatch per stop.
+    /// Returns the number of dispatches.
+    fn dispatch(&mut self, key: &PipelineKey, b: &Binned) -> Result<u64> {
+        if b.stop_tiles.is_empty() {
+            return Ok(0);
         }
         let ctx = self.ctx.clone();
-        self.stops_buf.write(&ctx, bytemuck::cast_slice(&b.stops))?;
-        self.tiles_buf.write(&ctx, bytemuck::cast_slice(&b.tiles))?;
-        self.tile_stops_buf
-            .write(&ctx, bytemuck::cast_slice(&b.tile_stops))?;
+        let stride = self.stop_stride;
+        let mut records = vec![0u8; b.stops.len() * stride];
+        for (i, st) in b.stops.iter().enumerate() {
+            records[i * stride..i * stride + std::mem::size_of::<GpuStop>()]
+                .copy_from_slice(bytemuck::bytes_of(st));
+        }
+        self.stops_buf.write(&ctx, &records)?;
+        self.tiles_buf
+            .write(&ctx, bytemuck::cast_slice(&b.stop_tiles))?;
         self.spans_buf.write(&ctx, bytemuck::cast_slice(&b.spans))?;
-        let n = b.tiles.len() as u32;
-        let (gx, gy) = buffers::split_dispatch(n, MAX_WORKGROUPS_PER_DIM);
-        let fp = fuse_params(map, params, gx, n);
-        ctx.queue
-            .write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&fp));
-        let tex = self.map_tex.as_ref().expect("texture ensured by fuse");
-        let key = (params.rule.id(), params.clamp_sum.is_some());
-        let pipeline = &self.pipelines[&key];
-        let submission = ctx.checked("fusing a batch of stops", || {
+        let pipeline = &self.pipelines[key];
+        let mut n = 0u64;
+        ctx.checked("fusing a batch of stops", || {
             let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
                 label: Some("gridfuse.fuse"),
                 layout: &self.bind_layout,
                 entries: &[
                     bind(0, &self.params_buf),
-                    bind(1, &self.net_buf),
-                    bind(2, self.stops_buf.buffer()),
-                    bind(3, self.tiles_buf.buffer()),
-                    bind(4, self.tile_stops_buf.buffer()),
-                    bind(5, self.spans_buf.buffer()),
                     wgpu::BindGroupEntry {
-                        binding: 6,
-                        resource: wgpu::BindingResource::TextureView(&tex.view),
+                        binding: 1,
+                        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                            buffer: self.stops_buf.buffer(),
+                            offset: 0,
+                            size: wgpu::BufferSize::new(std::mem::size_of::<GpuStop>() as u64),
+                        }),
                     },
+                    bind(2, self.tiles_buf.buffer()),
+                    bind(3, self.spans_buf.buffer()),
+                    bind(4, self.map_buf.buffer()),
                 ],
             });
             let mut enc = ctx
@@ -263,111 +315,48 @@ impl GpuMapper {
                     timestamp_writes: None,
                 });
                 pass.set_pipeline(pipeline);
-                pass.set_bind_group(0, &bind, &[]);
-                pass.dispatch_workgroups(gx, gy, 1);
+                for (i, st) in b.stops.iter().enumerate() {
+                    if st.n_tiles == 0 {
+                        continue;
+                    }
+                    let (gx, gy) = buffers::split_dispatch(st.n_tiles, MAX_WORKGROUPS_PER_DIM);
+                    debug_assert_eq!(gx, st.groups_x);
+                    pass.set_bind_group(0, &bind, &[(i * stride) as u32]);
+                    pass.dispatch_workgroups(gx, gy, 1);
+                    n += 1;
+                }
             }
-            ctx.queue.submit([enc.finish()])
+            ctx.queue.submit([enc.finish()]);
         })?;
-        // Wait, so the next batch's uploads cannot overtake this batch on a queue
-        // that reorders (they do not on wgpu's, but the buffers are reused).
-        ctx.wait(submission)
+        Ok(n)
     }
 
-    /// Copies the texture back into `map.sum`.
-    fn read_back(&self, map: &mut GlobalMap) -> Result<()> {
-        let ctx = &self.ctx;
-        let tex = self.map_tex.as_ref().expect("texture ensured by fuse");
+    /// Copies the map buffer back into `map.sum`.
+    fn read_back(&mut self, map: &mut GlobalMap) -> Result<()> {
+        let ctx = self.ctx.clone();
+        let len = (map.sum.len() * 4) as u64;
+        let fits = matches!(&self.readback, Some(b) if b.size() >= len);
+        if !fits {
+            self.readback = Some(buffers::readback_buffer(
+                &ctx,
+                "gridfuse.fuse.readback",
+                len,
+            ));
+        }
+        let readback = self.readback.as_ref().expect("read-back buffer just made");
         let submission = ctx.checked("reading the map back", || {
             let mut enc = ctx
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor {
                     label: Some("gridfuse.fuse.readback"),
                 });
-            enc.copy_texture_to_buffer(
-                wgpu::TexelCopyTextureInfo {
-                    texture: &tex.texture,
-                    mip_level: 0,
-                    origin: wgpu::Origin3d::ZERO,
-                    aspect: wgpu::TextureAspect::All,
-                },
-                wgpu::TexelCopyBufferInfo {
-                    buffer: &tex.readback,
-                    layout: wgpu::TexelCopyBufferLayout {
-                        offset: 0,
-                        bytes_per_row: Some(tex.padded_row_bytes),
-                        rows_per_image: Some(tex.rows),
-                    },
-                },
-                tex_extent(tex),
-            );
+            enc.copy_buffer_to_buffer(self.map_buf.buffer(), 0, readback, 0, len);
             ctx.queue.submit([enc.finish()])
         })?;
-        let cols = map.cols;
-        let row_bytes = tex.padded_row_bytes as usize;
-        let len = u64::from(tex.padded_row_bytes) * u64::from(tex.rows);
         let sum = &mut map.sum;
-        buffers::read_mapped(ctx, &tex.readback, len, submission, |bytes| {
-            for (r, dst) in sum.chunks_exact_mut(cols).enumerate() {
-                let src = &bytes[r * row_bytes..r * row_bytes + cols * 4];
-                dst.copy_from_slice(bytemuck::cast_slice(src));
-            }
+        buffers::read_mapped(&ctx, readback, len, submission, |bytes| {
+            sum.copy_from_slice(bytemuck::cast_slice(bytes));
         })
-    }
-
-    /// (Re)creates the texture when the map's size changes.
-    fn ensure_texture(&mut self, cols: usize, rows: usize) -> Result<()> {
-        let max = self.ctx.device.limits().max_texture_dimension_2d as usize;
-        if cols > max || rows > max {
-            return Err(Error::Gpu(format!(
-                "a {cols}×{rows}-cell map exceeds this adapter's texture limit of {max}×{max} \
-                 cells (use coarser cells or --backend cpu)"
-            )));
-        }
-        let (c, r) = (cols as u32, rows as u32);
-        if matches!(&self.map_tex, Some(t) if t.cols == c && t.rows == r) {
-            return Ok(());
-        }
-        let texture = self.ctx.device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("gridfuse.map"),
-            size: wgpu::Extent3d {
-                width: c,
-                height: r,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R32Float,
-            usage: wgpu::TextureUsages::STORAGE_BINDING
-                | wgpu::TextureUsages::COPY_DST
-                | wgpu::TextureUsages::COPY_SRC,
-            view_formats: &[],
-        });
-        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-        let align = wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
-        let padded_row_bytes = (c * 4).div_ceil(align) * align;
-        let readback = buffers::readback_buffer(
-            &self.ctx,
-            "gridfuse.map.readback",
-            u64::from(padded_row_bytes) * u64::from(r),
-        );
-        self.map_tex = Some(MapTexture {
-            cols: c,
-            rows: r,
-            texture,
-            view,
-            readback,
-            padded_row_bytes,
-        });
-        Ok(())
-    }
-}
-
-fn tex_extent(t: &MapTexture) -> wgpu::Extent3d {
-    wgpu::Extent3d {
-        width: t.cols,
-        height: t.rows,
-        depth_or_array_layers: 1,
     }
 }
 
@@ -403,7 +392,8 @@ pub(crate) fn fuse_params(
     }
 }
 
-/// Rejects inputs the GPU path cannot reproduce the CPU on (non-finite numbers).
+/// Rejects inputs the GPU path cannot reproduce the CPU on (non-finite numbers,
+/// maps beyond the kernel's index range).
 fn check_inputs(
     map: &GlobalMap,
     net: &Network,
@@ -418,9 +408,19 @@ fn check_inputs(
             map.sum.len()
         )));
     }
-    if !(map.cell_mm.is_finite() && map.cell_mm > 0.0)
-        || !map.origin_mm.iter().all(|v| v.is_finite())
+    let tiles_x = map.cols.div_ceil(TILE_W as usize);
+    let tiles_y = map.rows.div_ceil(TILE_H as usize);
+    if tiles_x > MAX_TILES_PER_AXIS
+        || tiles_y > MAX_TILES_PER_AXIS
+        || map.sum.len() > u32::MAX as usize
     {
+        return Err(Error::Usage(format!(
+            "a {}×{}-cell map is too large for the GPU mapper (use coarser cells or --backend cpu)",
+            map.cols, map.rows
+        )));
+    }
+    let cell_ok = map.cell_mm.is_finite() && map.cell_mm > 0.0;
+    if !cell_ok || !map.origin_mm.iter().all(|v| v.is_finite()) {
         return Err(Error::Usage(format!(
             "map cell size {} mm / origin {:?} mm must be finite (cell > 0)",
             map.cell_mm, map.origin_mm
@@ -429,7 +429,8 @@ fn check_inputs(
     if !net.is_finite() {
         return Err(Error::Usage("network weights are not all finite".into()));
     }
-    if !(params.radius_mm.is_finite() && params.radius_mm > 0.0) {
+    let radius_ok = params.radius_mm.is_finite() && params.radius_mm > 0.0;
+    if !radius_ok {
         return Err(Error::Usage(format!(
             "local-map radius {} mm must be finite and > 0",
             params.radius_mm

@@ -40,14 +40,18 @@ impl Backend {
     pub fn open(choice: BackendChoice, verbose: bool) -> Result<Backend> {
         match choice {
             BackendChoice::Cpu => Ok(Backend::Cpu),
-            BackendChoice::Gpu => Ok(Backend::Gpu(Box::new(GpuMapper::new(&GpuContext::new(verbose)?)?))),
-            BackendChoice::Auto => match GpuContext::new(verbose).and_then(|c| GpuMapper::new(&c)) {
-                Ok(m) => Ok(Backend::Gpu(Box::new(m))),
-                Err(e) => {
-                    eprintln!("gridfuse: notice: {e}; mapping on the CPU");
-                    Ok(Backend::Cpu)
+            BackendChoice::Gpu => Ok(Backend::Gpu(Box::new(GpuMapper::new(&GpuContext::new(
+                verbose,
+            )?)?))),
+            BackendChoice::Auto => {
+                match GpuContext::new(verbose).and_then(|c| GpuMapper::new(&c)) {
+                    Ok(m) => Ok(Backend::Gpu(Box::new(m))),
+                    Err(e) => {
+                        eprintln!("gridfuse: notice: {e}; mapping on the CPU");
+                        Ok(Backend::Cpu)
+                    }
                 }
-            },
+            }
         }
     }
 
@@ -60,7 +64,13 @@ impl Backend {
     }
 
     /// Fuses stops (in order) into the map.
-    pub fn fuse(&mut self, map: &mut GlobalMap, net: &Network, params: &FusionParams, stops: &[MapStop]) -> Result<()> {
+    pub fn fuse(
+        &mut self,
+        map: &mut GlobalMap,
+        net: &Network,
+        params: &FusionParams,
+        stops: &[MapStop],
+    ) -> Result<()> {
         match self {
             Backend::Cpu => {
                 cpu_mapper::fuse_stops(map, net, params, stops);

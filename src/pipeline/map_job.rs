@@ -9,7 +9,9 @@ use crate::fusion::cpu_mapper::observed_mask;
 use crate::fusion::metrics::{map_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::model_file::Model;
-use crate::output::{figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table};
+use crate::output::{
+    figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table,
+};
 use crate::pipeline::backend::Backend;
 use crate::runlog::RunLog;
 use crate::world::{TruthRaster, World};
@@ -64,7 +66,12 @@ pub struct SelectedStops {
 
 /// Picks the pose and applies the saturation policy. `--poses truth` needs every stop
 /// to have a true pose (an error naming the stop otherwise).
-pub fn select_stops(log: &RunLog, poses: PoseSource, saturation: SaturationPolicy, log_path: &Path) -> Result<SelectedStops> {
+pub fn select_stops(
+    log: &RunLog,
+    poses: PoseSource,
+    saturation: SaturationPolicy,
+    log_path: &Path,
+) -> Result<SelectedStops> {
     let mut out = Vec::with_capacity(log.stops.len());
     let mut skipped = 0;
     for s in &log.stops {
@@ -75,7 +82,10 @@ pub fn select_stops(log: &RunLog, poses: PoseSource, saturation: SaturationPolic
         let pose = match poses {
             PoseSource::Odometry => s.odom_pose,
             PoseSource::Truth => s.true_pose.ok_or_else(|| {
-                Error::invalid(log_path, format!("stop {} has no true_pose, needed by --poses truth", s.stop))
+                Error::invalid(
+                    log_path,
+                    format!("stop {} has no true_pose, needed by --poses truth", s.stop),
+                )
             })?,
         };
         out.push(MapStop {
@@ -95,14 +105,22 @@ pub fn select_stops(log: &RunLog, poses: PoseSource, saturation: SaturationPolic
 /// Mean position (mm) and heading (degrees) error of the odometric poses, over the
 /// stops that have a true pose.
 pub fn mean_pose_error(log: &RunLog) -> Option<(f64, f64)> {
-    let with_truth: Vec<_> = log.stops.iter().filter_map(|s| s.true_pose.map(|t| (s.odom_pose, t))).collect();
+    let with_truth: Vec<_> = log
+        .stops
+        .iter()
+        .filter_map(|s| s.true_pose.map(|t| (s.odom_pose, t)))
+        .collect();
     if with_truth.is_empty() {
         return None;
     }
     let n = with_truth.len() as f64;
     Some((
         with_truth.iter().map(|(o, t)| o.distance(*t)).sum::<f64>() / n,
-        with_truth.iter().map(|(o, t)| o.heading_error(*t).to_degrees()).sum::<f64>() / n,
+        with_truth
+            .iter()
+            .map(|(o, t)| o.heading_error(*t).to_degrees())
+            .sum::<f64>()
+            / n,
     ))
 }
 
@@ -144,17 +162,38 @@ impl MapJob<'_> {
             observed_mask(&probe, self.model.radius_mm, stops)
         };
         let truth = self.world.map(|w| {
-            TruthRaster::new(w, o.cols, o.rows, o.cell_mm as f64, [o.origin_mm[0] as f64, o.origin_mm[1] as f64])
+            TruthRaster::new(
+                w,
+                o.cols,
+                o.rows,
+                o.cell_mm as f64,
+                [o.origin_mm[0] as f64, o.origin_mm[1] as f64],
+            )
         });
         let mut results = Vec::new();
         for &(rule, prior) in &o.variants {
-            let params = FusionParams::new(rule, prior, self.model.prior, o.eps, o.clamp_belief, self.model.radius_mm);
+            let params = FusionParams::new(
+                rule,
+                prior,
+                self.model.prior,
+                o.eps,
+                o.clamp_belief,
+                self.model.radius_mm,
+            );
             let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
             backend.fuse(&mut map, &self.model.network, &params, stops)?;
             let probabilities = map.probabilities(rule);
             let metrics = match (&truth, self.world) {
                 (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
-                    Some(start) => Some(map_metrics(&probabilities, &t.cells, o.cols, o.rows, start, o.cell_mm, &observed)?),
+                    Some(start) => Some(map_metrics(
+                        &probabilities,
+                        &t.cells,
+                        o.cols,
+                        o.rows,
+                        start,
+                        o.cell_mm,
+                        &observed,
+                    )?),
                     None => None,
                 },
                 _ => None,
@@ -215,7 +254,14 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
 fn write_map_files(dir: &Path, r: &MapResult, info: &RunInfo) -> Result<()> {
     let m = &r.map;
     write_map_png(dir.join("map.png"), &r.probabilities, m.cols, m.rows)?;
-    write_ros_map(dir.join("map.yaml"), &r.probabilities, m.cols, m.rows, m.cell_mm, m.origin_mm)?;
+    write_ros_map(
+        dir.join("map.yaml"),
+        &r.probabilities,
+        m.cols,
+        m.rows,
+        m.cell_mm,
+        m.origin_mm,
+    )?;
     write_npy_f32(dir.join("map.npy"), &r.probabilities, m.rows, m.cols)?;
     let text = serde_json::to_string_pretty(&metrics_json(r, info)).expect("JSON of plain values");
     crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())
@@ -225,11 +271,19 @@ fn write_map_files(dir: &Path, r: &MapResult, info: &RunInfo) -> Result<()> {
 pub fn metrics_table(results: &[MapResult]) -> Table {
     let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3}"));
     Table {
-        row_labels: ["accuracy", "ROC AUC", "IoU occ", "Brier", "coverage"].map(String::from).to_vec(),
+        row_labels: ["accuracy", "ROC AUC", "IoU occ", "Brier", "coverage"]
+            .map(String::from)
+            .to_vec(),
         cells: results
             .iter()
             .map(|r| match &r.metrics {
-                Some(m) => vec![f(m.accuracy), f(m.roc_auc), f(m.iou_occupied), f(m.brier), f(Some(m.coverage))],
+                Some(m) => vec![
+                    f(m.accuracy),
+                    f(m.roc_auc),
+                    f(m.iou_occupied),
+                    f(m.brier),
+                    f(Some(m.coverage)),
+                ],
                 None => vec!["-".into(); 5],
             })
             .collect(),
@@ -260,7 +314,12 @@ pub fn metrics_markdown(results: &[MapResult]) -> String {
 /// with several, one subfolder each plus `maps.png` (side by side, with the ground
 /// truth when a world is known) and `metrics.json` listing them all. The run log is
 /// copied to `out/run.jsonl`.
-pub fn write_outputs(out: &Path, results: &[MapResult], info: &RunInfo, world: Option<&World>) -> Result<()> {
+pub fn write_outputs(
+    out: &Path,
+    results: &[MapResult],
+    info: &RunInfo,
+    world: Option<&World>,
+) -> Result<()> {
     guard_replace(out)?;
     let dir = AtomicDir::create(out)?;
     if results.len() == 1 {
@@ -269,23 +328,38 @@ pub fn write_outputs(out: &Path, results: &[MapResult], info: &RunInfo, world: O
         let mut panels = Vec::new();
         if let (Some(w), Some(first)) = (world, results.first()) {
             let m = &first.map;
-            let t = TruthRaster::new(w, m.cols, m.rows, m.cell_mm as f64, [m.origin_mm[0] as f64, m.origin_mm[1] as f64]);
-            panels.push(Panel { label: "truth".into(), image: GreyImage::from_truth(&t.cells, m.cols, m.rows) });
+            let t = TruthRaster::new(
+                w,
+                m.cols,
+                m.rows,
+                m.cell_mm as f64,
+                [m.origin_mm[0] as f64, m.origin_mm[1] as f64],
+            );
+            panels.push(Panel {
+                label: "truth".into(),
+                image: GreyImage::from_truth(&t.cells, m.cols, m.rows),
+            });
         }
         let mut all = Vec::new();
         for r in results {
             let sub = dir.join(&r.label);
             std::fs::create_dir_all(&sub).map_err(|e| Error::io(&sub, e))?;
             write_map_files(&sub, r, info)?;
-            panels.push(Panel { label: r.label.clone(), image: GreyImage::from_map(&r.probabilities, r.map.cols, r.map.rows) });
+            panels.push(Panel {
+                label: r.label.clone(),
+                image: GreyImage::from_map(&r.probabilities, r.map.cols, r.map.rows),
+            });
             all.push(metrics_json(r, info));
         }
         let mut table = metrics_table(results);
         if world.is_some() {
-            table.cells.insert(0, vec![String::new(); table.row_labels.len()]);
+            table
+                .cells
+                .insert(0, vec![String::new(); table.row_labels.len()]);
         }
         figure::write_side_by_side(dir.join("maps.png"), &panels, Some(&table), None)?;
-        let text = serde_json::to_string_pretty(&json!({ "maps": all })).expect("JSON of plain values");
+        let text =
+            serde_json::to_string_pretty(&json!({ "maps": all })).expect("JSON of plain values");
         crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())?;
     }
     info.log.save(&dir.join("run.jsonl"))?;
@@ -299,7 +373,10 @@ fn guard_replace(out: &Path) -> Result<()> {
     if !out.is_dir() {
         return Ok(());
     }
-    let empty = std::fs::read_dir(out).map_err(|e| Error::io(out, e))?.next().is_none();
+    let empty = std::fs::read_dir(out)
+        .map_err(|e| Error::io(out, e))?
+        .next()
+        .is_none();
     if empty || out.join("run.jsonl").is_file() {
         Ok(())
     } else {

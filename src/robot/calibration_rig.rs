@@ -22,7 +22,10 @@ pub fn wall_rig(i: usize, distance_mm: f64, reflectivity: f64, turn_rad: f64) ->
     // The wall's face passes through `hit`, normal = −dir turned by `turn_rad`.
     let ang = dir[1].atan2(dir[0]) + turn_rad;
     let n = [ang.cos(), ang.sin()];
-    let center = [hit[0] + n[0] * thickness / 2.0, hit[1] + n[1] * thickness / 2.0];
+    let center = [
+        hit[0] + n[0] * thickness / 2.0,
+        hit[1] + n[1] * thickness / 2.0,
+    ];
     let shape = Shape {
         kind: ShapeKind::Box {
             center,

@@ -247,7 +247,12 @@ impl IrModel {
     }
 
     /// One reading of all 8 sensors at `pose`.
-    pub fn read_all<R: Rng + ?Sized>(&self, world: &World, pose: Pose, rng: &mut R) -> [u16; N_SENSORS] {
+    pub fn read_all<R: Rng + ?Sized>(
+        &self,
+        world: &World,
+        pose: Pose,
+        rng: &mut R,
+    ) -> [u16; N_SENSORS] {
         let m = self.expected_all(world, pose);
         std::array::from_fn(|i| self.sample(m[i], rng))
     }

@@ -1,10 +1,10 @@
 //! The simulated Khepera I: body and sensor geometry, IR proximity model, wheels,
 //! Braitenberg exploration and the stop-and-sense simulation loop.
 
+pub mod braitenberg;
+pub mod calibration_rig;
 pub mod ir_sensor;
 pub mod khepera;
-pub mod calibration_rig;
-pub mod braitenberg;
 pub mod pose;
 pub mod simulator;
 pub mod wheels;

@@ -93,7 +93,15 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
         for _ in 0..cfg.steps_per_stop {
             let reading = ir.read_all(world, truth, &mut rng);
             let (cl, cr) = explorer.step(&reading, &mut rng);
-            let (pose, dl, dr, bumped) = move_with_collisions(world, &cfg.wheels, truth, cl, cr, cfg.collision_substeps, &mut rng);
+            let (pose, dl, dr, bumped) = move_with_collisions(
+                world,
+                &cfg.wheels,
+                truth,
+                cl,
+                cr,
+                cfg.collision_substeps,
+                &mut rng,
+            );
             truth = pose;
             summary.path.push(truth);
             odo.step(dl, dr);
@@ -144,7 +152,9 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
         "slip": cfg.wheels.slip,
     });
     header.extra.insert("stops".into(), cfg.stops.into());
-    header.extra.insert("steps_per_stop".into(), cfg.steps_per_stop.into());
+    header
+        .extra
+        .insert("steps_per_stop".into(), cfg.steps_per_stop.into());
     header.extra.insert(
         "calibration".into(),
         json!({"ed": cfg.calibration.ed, "eb": cfg.calibration.eb}),

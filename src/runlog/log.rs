@@ -150,9 +150,8 @@ impl RunLog {
                 .map_err(|e| Error::parse(path, n, "(line)", format!("not valid JSON: {e}")))?;
             match &header {
                 None => {
-                    let h: LogHeader = serde_json::from_value(v).map_err(|e| {
-                        Error::parse(path, n, "format", format!("bad header: {e}"))
-                    })?;
+                    let h: LogHeader = serde_json::from_value(v)
+                        .map_err(|e| Error::parse(path, n, "format", format!("bad header: {e}")))?;
                     if h.format != LOG_FORMAT {
                         return Err(Error::parse(
                             path,
@@ -197,7 +196,8 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
     };
     let stop = get("stop")?
         .as_u64()
-        .ok_or_else(|| bad("stop", "must be a non-negative integer".into()))? as usize;
+        .ok_or_else(|| bad("stop", "must be a non-negative integer".into()))?
+        as usize;
     let pose = |field: &str, v: &Value| -> Result<Pose> {
         let a = v
             .as_array()
@@ -205,10 +205,12 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
             .ok_or_else(|| bad(field, "must be [x_mm, y_mm, theta_deg]".into()))?;
         let mut p = [0.0; 3];
         for (k, x) in a.iter().enumerate() {
-            p[k] = x
-                .as_f64()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| bad(field, format!("element {k} must be a finite number, got {x}")))?;
+            p[k] = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
+                bad(
+                    field,
+                    format!("element {k} must be a finite number, got {x}"),
+                )
+            })?;
         }
         Ok(Pose::from_file(p))
     };
@@ -236,12 +238,20 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
             let a = row
                 .as_array()
                 .filter(|a| a.len() == N_SENSORS)
-                .ok_or_else(|| bad("readings", format!("each reading must list {N_SENSORS} values")))?;
+                .ok_or_else(|| {
+                    bad(
+                        "readings",
+                        format!("each reading must list {N_SENSORS} values"),
+                    )
+                })?;
             let mut r = [0u16; N_SENSORS];
             for (k, x) in a.iter().enumerate() {
                 let val = reading("readings", x)?;
                 if val.fract() != 0.0 {
-                    return Err(bad("readings", format!("raw readings are integers, got {val}")));
+                    return Err(bad(
+                        "readings",
+                        format!("raw readings are integers, got {val}"),
+                    ));
                 }
                 r[k] = val as u16;
             }
@@ -261,30 +271,34 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
             s
         }
         None if !readings.is_empty() => crate::robot::ir_sensor::average(&readings),
-        None => return Err(bad("sensors", "missing required field (and no readings to average)".into())),
+        None => {
+            return Err(bad(
+                "sensors",
+                "missing required field (and no readings to average)".into(),
+            ))
+        }
     };
     let calibrated = match obj.get("calibrated") {
         None | Some(Value::Null) => false,
         Some(Value::Bool(b)) => *b,
         Some(x) => return Err(bad("calibrated", format!("must be true or false, got {x}"))),
     };
-    let correction = match obj.get("correction") {
-        None | Some(Value::Null) => None,
-        Some(c) => {
-            let a = c
-                .as_array()
-                .filter(|a| a.len() == 3)
-                .ok_or_else(|| bad("correction", "must be [dx_mm, dy_mm, dtheta_deg]".into()))?;
-            let mut out = [0.0; 3];
-            for (k, x) in a.iter().enumerate() {
-                out[k] = x
-                    .as_f64()
-                    .filter(|x| x.is_finite())
-                    .ok_or_else(|| bad("correction", "elements must be finite numbers".into()))?;
+    let correction =
+        match obj.get("correction") {
+            None | Some(Value::Null) => None,
+            Some(c) => {
+                let a = c.as_array().filter(|a| a.len() == 3).ok_or_else(|| {
+                    bad("correction", "must be [dx_mm, dy_mm, dtheta_deg]".into())
+                })?;
+                let mut out = [0.0; 3];
+                for (k, x) in a.iter().enumerate() {
+                    out[k] = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
+                        bad("correction", "elements must be finite numbers".into())
+                    })?;
+                }
+                Some(out)
             }
-            Some(out)
-        }
-    };
+        };
     let bumps = obj.get("bumps").and_then(Value::as_u64).unwrap_or(0) as u32;
     Ok(LogStop {
         stop,

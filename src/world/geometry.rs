@@ -60,7 +60,10 @@ impl ShapeKind {
                     return None;
                 }
                 let n_local = if axis == 0 { [sign, 0.0] } else { [0.0, sign] };
-                let normal = [c * n_local[0] - s * n_local[1], s * n_local[0] + c * n_local[1]];
+                let normal = [
+                    c * n_local[0] - s * n_local[1],
+                    s * n_local[0] + c * n_local[1],
+                ];
                 Some((t_enter, normal))
             }
             ShapeKind::Circle { center, radius } => {

@@ -49,7 +49,12 @@ impl ShapeKind {
                 let (s, c) = angle.sin_cos();
                 let ex = (c * half[0]).abs() + (s * half[1]).abs();
                 let ey = (s * half[0]).abs() + (c * half[1]).abs();
-                [center[0] - ex, center[1] - ey, center[0] + ex, center[1] + ey]
+                [
+                    center[0] - ex,
+                    center[1] - ey,
+                    center[0] + ex,
+                    center[1] + ey,
+                ]
             }
             ShapeKind::Circle { center, radius } => [
                 center[0] - radius,

@@ -88,21 +88,40 @@ impl World {
             let label = format!("wall[{i}]");
             let t = s.thickness_mm.unwrap_or(DEFAULT_WALL_THICKNESS_MM);
             if !(t.is_finite() && t > 0.0) {
-                return Err(err(&w.span(), format!("{label}.thickness_mm"), format!("must be positive, got {t}")));
+                return Err(err(
+                    &w.span(),
+                    format!("{label}.thickness_mm"),
+                    format!("must be positive, got {t}"),
+                ));
             }
             check_finite(&[s.from[0], s.from[1], s.to[0], s.to[1]])
                 .map_err(|m| err(&w.span(), format!("{label}.from/to"), m))?;
             if s.from == s.to {
-                return Err(err(&w.span(), format!("{label}.to"), "a wall needs two different end points".into()));
+                return Err(err(
+                    &w.span(),
+                    format!("{label}.to"),
+                    "a wall needs two different end points".into(),
+                ));
             }
             let refl = material(&s.material, &w.span(), format!("{label}.material"))?;
-            shapes.push((w.span(), Shape { kind: ShapeKind::wall(s.from, s.to, t), reflectivity: refl, label }));
+            shapes.push((
+                w.span(),
+                Shape {
+                    kind: ShapeKind::wall(s.from, s.to, t),
+                    reflectivity: refl,
+                    label,
+                },
+            ));
         }
         for (i, r) in file.rect.iter().enumerate() {
             let s = r.get_ref();
             let label = format!("rect[{i}]");
             if !(s.size.iter().all(|v| v.is_finite() && *v > 0.0)) {
-                return Err(err(&r.span(), format!("{label}.size"), format!("both sizes must be positive, got {:?}", s.size)));
+                return Err(err(
+                    &r.span(),
+                    format!("{label}.size"),
+                    format!("both sizes must be positive, got {:?}", s.size),
+                ));
             }
             check_finite(&s.center).map_err(|m| err(&r.span(), format!("{label}.center"), m))?;
             let angle = s.angle_deg.unwrap_or(0.0);
@@ -113,18 +132,39 @@ impl World {
                 half: [s.size[0] / 2.0, s.size[1] / 2.0],
                 angle: angle.to_radians(),
             };
-            shapes.push((r.span(), Shape { kind, reflectivity: refl, label }));
+            shapes.push((
+                r.span(),
+                Shape {
+                    kind,
+                    reflectivity: refl,
+                    label,
+                },
+            ));
         }
         for (i, c) in file.circle.iter().enumerate() {
             let s = c.get_ref();
             let label = format!("circle[{i}]");
             if !(s.radius_mm.is_finite() && s.radius_mm > 0.0) {
-                return Err(err(&c.span(), format!("{label}.radius_mm"), format!("must be positive, got {}", s.radius_mm)));
+                return Err(err(
+                    &c.span(),
+                    format!("{label}.radius_mm"),
+                    format!("must be positive, got {}", s.radius_mm),
+                ));
             }
             check_finite(&s.center).map_err(|m| err(&c.span(), format!("{label}.center"), m))?;
             let refl = material(&s.material, &c.span(), format!("{label}.material"))?;
-            let kind = ShapeKind::Circle { center: s.center, radius: s.radius_mm };
-            shapes.push((c.span(), Shape { kind, reflectivity: refl, label }));
+            let kind = ShapeKind::Circle {
+                center: s.center,
+                radius: s.radius_mm,
+            };
+            shapes.push((
+                c.span(),
+                Shape {
+                    kind,
+                    reflectivity: refl,
+                    label,
+                },
+            ));
         }
         for (span, shape) in &shapes {
             let b = shape.kind.bounds();
@@ -145,7 +185,8 @@ impl World {
         check_finite(&sp).map_err(|m| err(&file.start.span(), "start.pose".into(), m))?;
         let start = Pose::from_file(sp);
         let name = file.name.clone().unwrap_or_else(|| {
-            path.file_stem().map_or("world".into(), |s| s.to_string_lossy().into_owned())
+            path.file_stem()
+                .map_or("world".into(), |s| s.to_string_lossy().into_owned())
         });
         let world = World {
             name,
@@ -267,9 +308,18 @@ impl World {
 
 /// The worlds shipped in `fixtures/worlds/`, embedded in the binary.
 pub const BUILTIN_WORLDS: [(&str, &str); 3] = [
-    ("four_boxes", include_str!("../../fixtures/worlds/four_boxes.toml")),
-    ("training", include_str!("../../fixtures/worlds/training.toml")),
-    ("passage", include_str!("../../fixtures/worlds/passage.toml")),
+    (
+        "four_boxes",
+        include_str!("../../fixtures/worlds/four_boxes.toml"),
+    ),
+    (
+        "training",
+        include_str!("../../fixtures/worlds/training.toml"),
+    ),
+    (
+        "passage",
+        include_str!("../../fixtures/worlds/passage.toml"),
+    ),
 ];
 
 impl World {

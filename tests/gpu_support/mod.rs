@@ -1,6 +1,7 @@
 //! Shared by the GPU tests: one context per test binary, seeded random inputs, and
-//! the CI rule (with `CI=true` a missing adapter fails the run; elsewhere the GPU
-//! tests print a notice and pass without running).
+//! the CI rule (with `CI=true` or `GRIDFUSE_REQUIRE_GPU=1`, as scripts/test.sh sets,
+//! a missing adapter fails the run; elsewhere the GPU tests print a notice and pass
+//! without running).
 
 #![allow(dead_code)]
 
@@ -14,8 +15,14 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
-fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "false" && v != "0")
+/// Whether an environment flag is set to something other than empty, `0` or `false`.
+fn flag(name: &str) -> bool {
+    std::env::var(name).is_ok_and(|v| !v.is_empty() && v != "false" && v != "0")
+}
+
+/// Whether a missing adapter must fail the GPU tests.
+fn gpu_required() -> bool {
+    flag("CI") || flag("GRIDFUSE_REQUIRE_GPU")
 }
 
 /// The process-wide GPU context, or `None` (with a notice) outside CI when no
@@ -32,9 +39,11 @@ pub fn gpu() -> Option<&'static GpuContext> {
                 eprintln!("GPU tests on: {}", ctx.adapter_description());
                 Some(ctx)
             }
-            Err(e) if in_ci() => panic!("CI=true but the GPU tests cannot run: {e}"),
+            Err(e) if gpu_required() => {
+                panic!("CI / GRIDFUSE_REQUIRE_GPU set but the GPU tests cannot run: {e}")
+            }
             Err(e) => {
-                eprintln!("NOTICE: GPU tests skipped, {e} (they fail in CI)");
+                eprintln!("NOTICE: GPU tests skipped, {e} (with CI=true they fail)");
                 None
             }
         }
