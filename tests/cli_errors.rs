@@ -118,3 +118,26 @@ fn ir_table_prints_csv() {
     assert_eq!(code, 1);
     assert!(err.contains("--sensor"));
 }
+
+#[test]
+fn world_png_renders_the_ground_truth() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("w.png");
+    let world = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/worlds/passage.toml");
+    let (code, _, err) = gridfuse(&[
+        "world-png",
+        "--world",
+        world,
+        "--cell-mm",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let img = gridfuse::output::read_png(&out).unwrap();
+    assert_eq!((img.width, img.height), (400, 400));
+    // Top row of the image is the top of the map: the outer wall at y = 780 is dark
+    // ~10 px down; the centre of the lower half is free (white).
+    assert!(img.get(200, 10).unwrap() < 50);
+    assert!(img.get(100, 300).unwrap() > 200);
+}

@@ -84,11 +84,16 @@ pub fn to_robot_frame(dx: f32, dy: f32, cos_t: f32, sin_t: f32) -> (f32, f32) {
     (cos_t * dx + sin_t * dy, -sin_t * dx + cos_t * dy)
 }
 
-/// Fuses one stop into the map.
-pub fn fuse_stop(map: &mut GlobalMap, net: &Network, params: &FusionParams, stop: &MapStop) {
-    let pre: [f32; ISM_HIDDEN] = net.stop_pre(&stop.sensors);
-    let r = params.radius_mm;
-    let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+/// Calls `f(index, dx, dy)` for every cell of `map` whose centre lies within `r` mm of
+/// the stop's position (dx, dy = centre − position, mm, f32 in the shader's order),
+/// row by row. The one definition of "the cells a stop's disc touches".
+#[inline]
+pub fn for_each_disc_cell(
+    map: &GlobalMap,
+    stop: &MapStop,
+    r: f32,
+    mut f: impl FnMut(usize, f32, f32),
+) {
     let Some((c0, c1)) = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols) else {
         return;
     };
@@ -100,15 +105,25 @@ pub fn fuse_stop(map: &mut GlobalMap, net: &Network, params: &FusionParams, stop
             let c = map.cell_center(col, row);
             let dx = c[0] - stop.x_mm;
             let dy = c[1] - stop.y_mm;
-            if dx * dx + dy * dy > r * r {
-                continue;
+            if dx * dx + dy * dy <= r * r {
+                f(row * map.cols + col, dx, dy);
             }
-            let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
-            let p = net.eval_cell(&pre, lx, ly, r);
-            let i = row * map.cols + col;
-            map.sum[i] = params.update(map.sum[i], p);
         }
     }
+}
+
+/// Fuses one stop into the map.
+pub fn fuse_stop(map: &mut GlobalMap, net: &Network, params: &FusionParams, stop: &MapStop) {
+    let pre: [f32; ISM_HIDDEN] = net.stop_pre(&stop.sensors);
+    let r = params.radius_mm;
+    let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+    let mut sum = std::mem::take(&mut map.sum);
+    for_each_disc_cell(map, stop, r, |i, dx, dy| {
+        let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
+        let p = net.eval_cell(&pre, lx, ly, r);
+        sum[i] = params.update(sum[i], p);
+    });
+    map.sum = sum;
 }
 
 /// Fuses stops in order.
@@ -122,24 +137,8 @@ pub fn fuse_stops(map: &mut GlobalMap, net: &Network, params: &FusionParams, sto
 /// with the same disc test as [`fuse_stop`].
 pub fn observed_mask(map: &GlobalMap, radius_mm: f32, stops: &[MapStop]) -> Vec<bool> {
     let mut seen = vec![false; map.cols * map.rows];
-    let r = radius_mm;
     for stop in stops {
-        let Some((c0, c1)) = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols) else {
-            continue;
-        };
-        let Some((r0, r1)) = map.axis_range(stop.y_mm, r, map.origin_mm[1], map.rows) else {
-            continue;
-        };
-        for row in r0..=r1 {
-            for col in c0..=c1 {
-                let c = map.cell_center(col, row);
-                let dx = c[0] - stop.x_mm;
-                let dy = c[1] - stop.y_mm;
-                if dx * dx + dy * dy <= r * r {
-                    seen[row * map.cols + col] = true;
-                }
-            }
-        }
+        for_each_disc_cell(map, stop, radius_mm, |i, _, _| seen[i] = true);
     }
     seen
 }
