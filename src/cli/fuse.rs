@@ -6,6 +6,7 @@ use clap::Args as ClapArgs;
 
 use crate::cli::map::map_log;
 use crate::cli::map_args::MapArgs;
+use crate::pipeline::Backend;
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::Result;
@@ -32,5 +33,6 @@ pub fn run(a: Args) -> Result<()> {
         Some(p) => Some(World::load_or_builtin(Some(p))?),
         None => None,
     };
-    map_log(&log, &a.log, world.as_ref(), &a.map, &a.out)
+    let mut backend = Backend::open(a.map.backend, a.map.verbose)?;
+    map_log(&log, &a.log, world.as_ref(), &a.map, &mut backend, &a.out)
 }

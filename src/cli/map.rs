@@ -28,17 +28,19 @@ pub struct Args {
 }
 
 /// Maps a log into `out` and prints what it did. Shared by `map` and `fuse`.
+/// `backend` is opened by the caller before any long work, so that `--backend gpu`
+/// without an adapter fails at once.
 pub fn map_log(
     log: &RunLog,
     log_path: &Path,
     world: Option<&World>,
     m: &MapArgs,
+    backend: &mut Backend,
     out: &Path,
 ) -> Result<()> {
     let model = m.load_model()?;
     let options = m.options(world)?;
     let selected = select_stops(log, options.poses, options.saturation, log_path)?;
-    let mut backend = Backend::open(m.backend, m.verbose)?;
     if m.verbose {
         eprintln!(
             "gridfuse: mapping {} stops on {}",
@@ -52,7 +54,7 @@ pub fn map_log(
         world,
     };
     let t0 = std::time::Instant::now();
-    let results = job.run(&selected.stops, &mut backend)?;
+    let results = job.run(&selected.stops, backend)?;
     let secs = t0.elapsed().as_secs_f64();
     let info = RunInfo {
         log,
@@ -89,6 +91,8 @@ pub fn run(a: Args) -> Result<()> {
     let world = World::load_or_builtin(a.run.world.as_deref())?;
     // Check the mapping options before spending time on the simulation.
     a.map.options(Some(&world))?;
+    a.map.load_model()?;
+    let mut backend = Backend::open(a.map.backend, a.map.verbose)?;
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
     println!("{}", summary_line(&world, &summary));
@@ -97,6 +101,7 @@ pub fn run(a: Args) -> Result<()> {
         Path::new("(simulated run)"),
         Some(&world),
         &a.map,
+        &mut backend,
         &a.out,
     )
 }
