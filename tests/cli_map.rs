@@ -86,6 +86,11 @@ fn map_all_rules_writes_every_output_then_fuse_rerenders_at_another_resolution()
         coarse.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{err}");
+    // The recorded log is kept byte for byte.
+    assert_eq!(
+        std::fs::read(coarse.join("run.jsonl")).unwrap(),
+        std::fs::read(&log).unwrap()
+    );
     let header = gridfuse::output::read_npy_header(coarse.join("map.npy")).unwrap();
     assert_eq!(header.shape, vec![200, 200]);
     let m: serde_json::Value =

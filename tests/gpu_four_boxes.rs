@@ -14,7 +14,17 @@ use gridfuse::world::World;
 
 fn run_stops() -> Vec<MapStop> {
     let world = World::builtin("four_boxes").unwrap();
-    let (log, _) = simulate(&world, &IrModel::default(), &SimConfig::default());
+    let base = SimConfig::default();
+    let calibration =
+        gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
+    let (log, _) = simulate(
+        &world,
+        &IrModel::default(),
+        &SimConfig {
+            calibration,
+            ..base
+        },
+    );
     let mut stops: Vec<MapStop> = log
         .stops
         .iter()
@@ -81,12 +91,15 @@ fn four_boxes_maps_equal_the_cpu_reference() {
                 for i in 0..pc.len() {
                     let d = (pc[i] - pg[i]).abs();
                     max = max.max(d);
-                    sum += d as f64;
-                    if observed[i] && ((pc[i] > 0.5) != (pg[i] > 0.5)) {
-                        disagree += 1;
+                    if observed[i] {
+                        sum += d as f64;
+                        if (pc[i] > 0.5) != (pg[i] > 0.5) {
+                            disagree += 1;
+                        }
                     }
                 }
-                let mean = sum / pc.len() as f64;
+                // Over observed cells: the rest are untouched (S = 0) on both paths.
+                let mean = sum / n_observed as f64;
                 let agree = 1.0 - disagree as f64 / n_observed as f64;
                 let what = format!("{rule} prior {prior:?} clamp {clamp:?}");
                 eprintln!("{what}: max |Δp| {max:.2e}, mean {mean:.2e}, agreement {agree:.6}");

@@ -67,10 +67,11 @@ fn reproduces_table_one() {
             }
             let spread_p = p.max - p.min;
             let spread_s = (s.max - s.min) as f64;
-            if p.std >= 2.0 {
-                // Where readings are almost all 0 or 1023 the span is a count or two.
+            if spread_p >= 1.0 {
+                // Within a factor of 2, with one count of slack for the rows where the
+                // span is a count or two (readings almost all 0 or 1023).
                 assert!(
-                    spread_s >= spread_p / 2.0 && spread_s <= spread_p * 2.0,
+                    spread_s >= spread_p / 2.0 - 1.0 && spread_s <= spread_p * 2.0 + 1.0,
                     "sensor {paper_sensor} at {} mm: spread {} vs paper {}",
                     p.distance,
                     spread_s,

@@ -12,7 +12,18 @@ use gridfuse::world::World;
 
 fn maps(poses: PoseSource, variants: Vec<(FusionRule, PriorMode)>) -> Vec<MapResult> {
     let world = World::builtin("four_boxes").unwrap();
-    let (log, _) = simulate(&world, &IrModel::default(), &SimConfig::default());
+    // As `gridfuse map` runs by default: UMBmark-corrected odometry + periodic correction.
+    let base = SimConfig::default();
+    let calibration =
+        gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
+    let (log, _) = simulate(
+        &world,
+        &IrModel::default(),
+        &SimConfig {
+            calibration,
+            ..base
+        },
+    );
     let model = Model::default_model();
     let options = MapOptions {
         variants,

@@ -17,7 +17,7 @@ use rand_distr::{Distribution, Normal};
 use crate::constants::{
     FUSION_EPS, IR_MAX, ISM_HIDDEN, ISM_INPUTS, ISM_RADIUS_MM, MAP_CELLS, N_SENSORS,
 };
-use crate::fusion::cpu_mapper::fuse_stops;
+use crate::fusion::cpu_mapper::{for_each_disc_cell, fuse_stops};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::gpu::layout::{TILE_H, TILE_W};
 use crate::gpu::{GpuContext, GpuMapper};
@@ -58,6 +58,9 @@ pub struct Args {
     /// Name the adapter on stderr as it opens.
     #[arg(long)]
     pub verbose: bool,
+    /// Fail when no GPU adapter exists (default: benchmark the CPU path alone, GPU fields null).
+    #[arg(long)]
+    pub require_gpu: bool,
 }
 
 /// Parses `COLSxROWS` (e.g. `800x800`) into positive cell counts.
@@ -168,74 +171,103 @@ pub fn run(a: Args) -> Result<()> {
     let stops = random_stops(a.seed, a.stops, w_mm, h_mm);
     let start = GlobalMap::new(cols, rows, a.cell_mm, [0.0, 0.0]);
 
-    let ctx = GpuContext::new(a.verbose)?;
-    let adapter = ctx.adapter_description();
-    let mut gpu = GpuMapper::new(&ctx)?;
-    // Warm-up: the driver compiles the kernel, the buffers grow to size.
-    let stats = gpu.fuse(&mut start.clone(), &net, &params, &stops)?;
-    let updates = stats.cell_updates as f64;
-    let (gpu_s, gpu_map) = best_of(a.runs, &start, |m| {
-        gpu.fuse(m, &net, &params, &stops).map(|_| ())
-    })?;
-
+    // The CPU reference first: it is the baseline and needs no adapter.
+    let updates = stops
+        .iter()
+        .map(|st| {
+            let mut n = 0u64;
+            for_each_disc_cell(&start, st, radius_mm, |_, _, _| n += 1);
+            n
+        })
+        .sum::<u64>() as f64;
     let warm = &stops[..stops.len().min(50)];
     fuse_stops(&mut start.clone(), &net, &params, warm);
     let (cpu_s, cpu_map) = best_of(a.runs, &start, |m| {
         fuse_stops(m, &net, &params, &stops);
         Ok(())
     })?;
-
-    let (pg, pc) = (gpu_map.probabilities(rule), cpu_map.probabilities(rule));
-    let max_dp = pg
-        .iter()
-        .zip(&pc)
-        .map(|(g, c)| (g - c).abs())
-        .fold(0.0f32, f32::max);
-    let lanes = (TILE_W * TILE_H) as f64;
-    let lane_use = updates / (stats.workgroups as f64 * lanes).max(1.0);
-    let gpu_rate = updates / gpu_s;
     let cpu_rate = updates / cpu_s;
-    let ratio = gpu_rate / cpu_rate;
+
+    // Then the GPU, when an adapter exists (`--require-gpu` makes its absence an error).
+    let gpu = match GpuContext::new(a.verbose) {
+        Ok(ctx) => {
+            let adapter = ctx.adapter_description();
+            let mut gpu = GpuMapper::new(&ctx)?;
+            // Warm-up: the driver compiles the kernel, the buffers grow to size.
+            let stats = gpu.fuse(&mut start.clone(), &net, &params, &stops)?;
+            let (gpu_s, gpu_map) = best_of(a.runs, &start, |m| {
+                gpu.fuse(m, &net, &params, &stops).map(|_| ())
+            })?;
+            let (pg, pc) = (gpu_map.probabilities(rule), cpu_map.probabilities(rule));
+            let max_dp = pg
+                .iter()
+                .zip(&pc)
+                .map(|(g, c)| (g - c).abs())
+                .fold(0.0f32, f32::max);
+            Some((adapter, stats, gpu_s, max_dp))
+        }
+        Err(e) if a.require_gpu => return Err(e),
+        Err(e) => {
+            eprintln!("gridfuse: notice: {e}; benchmarking the CPU path only");
+            None
+        }
+    };
+
     println!(
         "gridfuse bench: {} stops, R = {radius_mm} mm, {cols}×{rows} cells of {} mm, rule {rule}",
         a.stops, a.cell_mm
     );
     println!("network:   {network}");
-    println!("adapter:   {adapter}");
+    println!(
+        "adapter:   {}",
+        gpu.as_ref().map_or("none (CPU only)", |g| g.0.as_str())
+    );
     println!(
         "workload:  {:.0} cell updates ({:.1} per stop), best of {} runs",
         updates,
-        updates / a.stops as f64,
+        updates / a.stops.max(1) as f64,
         a.runs.max(1)
     );
-    println!(
-        "GPU:       {gpu_s:.3} s  {gpu_rate:.3e} cell updates/s ({} dispatches, {} workgroups, {:.0}% of lanes busy)",
-        stats.dispatches,
-        stats.workgroups,
-        100.0 * lane_use
-    );
-    println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
-    println!("ratio:     {ratio:.2}× (GPU / CPU); max |Δp| GPU vs CPU {max_dp:.2e}");
+    let mut j = serde_json::json!({
+        "gpu_cell_updates_per_s": null,
+        "cpu_cell_updates_per_s": cpu_rate,
+        "ratio": null,
+        "adapter": null,
+        "gpu_s": null,
+        "cpu_s": cpu_s,
+        "cell_updates": updates as u64,
+        "stops": a.stops,
+        "size": [cols, rows],
+        "cell_mm": a.cell_mm,
+        "radius_mm": radius_mm,
+        "rule": rule.name(),
+        "runs": a.runs.max(1),
+        "seed": a.seed,
+        "network": network,
+    });
+    if let Some((adapter, stats, gpu_s, max_dp)) = &gpu {
+        let lanes = (TILE_W * TILE_H) as f64;
+        let lane_use = updates / (stats.workgroups as f64 * lanes).max(1.0);
+        let gpu_rate = updates / gpu_s;
+        let ratio = gpu_rate / cpu_rate;
+        println!(
+            "GPU:       {gpu_s:.3} s  {gpu_rate:.3e} cell updates/s ({} dispatches, {} workgroups, {:.0}% of lanes busy)",
+            stats.dispatches,
+            stats.workgroups,
+            100.0 * lane_use
+        );
+        println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
+        println!("ratio:     {ratio:.2}× (GPU / CPU); max |Δp| GPU vs CPU {max_dp:.2e}");
+        j["gpu_cell_updates_per_s"] = gpu_rate.into();
+        j["ratio"] = ratio.into();
+        j["adapter"] = adapter.clone().into();
+        j["gpu_s"] = (*gpu_s).into();
+        j["lane_use"] = lane_use.into();
+        j["max_abs_dp"] = (*max_dp as f64).into();
+    } else {
+        println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
+    }
     if a.json {
-        let j = serde_json::json!({
-            "gpu_cell_updates_per_s": gpu_rate,
-            "cpu_cell_updates_per_s": cpu_rate,
-            "ratio": ratio,
-            "adapter": adapter,
-            "gpu_s": gpu_s,
-            "cpu_s": cpu_s,
-            "cell_updates": stats.cell_updates,
-            "stops": a.stops,
-            "size": [cols, rows],
-            "cell_mm": a.cell_mm,
-            "radius_mm": radius_mm,
-            "lane_use": lane_use,
-            "rule": rule.name(),
-            "runs": a.runs.max(1),
-            "seed": a.seed,
-            "network": network,
-            "max_abs_dp": max_dp,
-        });
         println!("{j}");
     }
     Ok(())

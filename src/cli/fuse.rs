@@ -34,5 +34,12 @@ pub fn run(a: Args) -> Result<()> {
         None => None,
     };
     let mut backend = Backend::open(a.map.backend, a.map.verbose)?;
-    map_log(&log, &a.log, world.as_ref(), &a.map, &mut backend, &a.out)
+    map_log(
+        &log,
+        Some(&a.log),
+        world.as_ref(),
+        &a.map,
+        &mut backend,
+        &a.out,
+    )
 }

@@ -36,7 +36,7 @@ pub struct Args {
 /// Runs the command.
 pub fn run(a: Args) -> Result<()> {
     let model = Model::load_or_default(a.model.as_deref())?;
-    let world = World::load(&a.world)?;
+    let world = World::load_or_builtin(Some(&a.world))?;
     let cfg = EvalConfig {
         poses: a.positions,
         points_per_pose: a.points,

@@ -106,7 +106,7 @@ pub fn run(a: Args) -> Result<()> {
     if a.count == 0 {
         return Err(Error::Usage("--count must be at least 1".into()));
     }
-    let world = World::load(wp)?;
+    let world = World::load_or_builtin(Some(wp))?;
     let poses = local_maps::pick_test_poses(&world, a.count, a.seed);
     if poses.len() < a.count {
         return Err(Error::Usage(format!(
@@ -129,7 +129,7 @@ pub fn run(a: Args) -> Result<()> {
             let f = p.to_file();
             println!(
                 "({}) pose {:.0},{:.0},{:.0} deg; s = {:?}",
-                (b'a' + i as u8) as char,
+                (b'a' + (i % 26) as u8) as char,
                 f[0],
                 f[1],
                 f[2],

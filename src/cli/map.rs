@@ -32,7 +32,7 @@ pub struct Args {
 /// without an adapter fails at once.
 pub fn map_log(
     log: &RunLog,
-    log_path: &Path,
+    log_file: Option<&Path>,
     world: Option<&World>,
     m: &MapArgs,
     backend: &mut Backend,
@@ -40,7 +40,12 @@ pub fn map_log(
 ) -> Result<()> {
     let model = m.load_model()?;
     let options = m.options(world)?;
-    let selected = select_stops(log, options.poses, options.saturation, log_path)?;
+    let selected = select_stops(
+        log,
+        options.poses,
+        options.saturation,
+        log_file.unwrap_or(Path::new("(simulated run)")),
+    )?;
     if m.verbose {
         eprintln!(
             "gridfuse: mapping {} stops on {}",
@@ -57,6 +62,7 @@ pub fn map_log(
     let results = job.run(&selected.stops, backend)?;
     let secs = t0.elapsed().as_secs_f64();
     let info = RunInfo {
+        log_file,
         log,
         selected: &selected,
         backend: backend.describe(),
@@ -96,12 +102,5 @@ pub fn run(a: Args) -> Result<()> {
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
     println!("{}", summary_line(&world, &summary));
-    map_log(
-        &log,
-        Path::new("(simulated run)"),
-        Some(&world),
-        &a.map,
-        &mut backend,
-        &a.out,
-    )
+    map_log(&log, None, Some(&world), &a.map, &mut backend, &a.out)
 }

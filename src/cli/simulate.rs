@@ -132,8 +132,14 @@ pub fn summary_line(world: &World, s: &SimSummary) -> String {
 
 /// The same run (same true path: the odometry does not steer) with nominal odometry,
 /// UMBmark-corrected odometry, and corrected odometry plus periodic correction.
+/// The corrected variants use the run's own calibration (from `--calibration` or
+/// UMBmark), or UMBmark when the run is nominal.
 pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Result<String> {
-    let umb = umbmark_calibration(&cfg.wheels, cfg.seed)?;
+    let umb = if cfg.calibration == Calibration::nominal() {
+        umbmark_calibration(&cfg.wheels, cfg.seed)?
+    } else {
+        cfg.calibration
+    };
     let policy = cfg.recalibration.unwrap_or_else(|| {
         RecalibrationPolicy::with_threshold_mm(crate::odometry::DEFAULT_RECALIBRATE_MM)
     });
@@ -176,8 +182,10 @@ pub fn run(a: Args) -> Result<()> {
     let cfg = a.run.config()?;
     let ir = IrModel::default();
     let (log, summary) = simulate(&world, &ir, &cfg);
+    // Everything that can fail comes before the log is written.
+    let comparison = odometry_comparison(&world, &ir, &cfg)?;
     log.save(&a.out)?;
     println!("{}", summary_line(&world, &summary));
-    println!("{}", odometry_comparison(&world, &ir, &cfg)?);
+    println!("{comparison}");
     Ok(())
 }

@@ -126,7 +126,7 @@ pub fn run(a: Args) -> Result<()> {
     }
 
     let (world, world_label) = match &a.world {
-        Some(p) => (World::load(p)?, p.display().to_string()),
+        Some(p) => (World::load_or_builtin(Some(p))?, p.display().to_string()),
         None => (
             training_set::default_world(),
             TRAINING_WORLD_PATH.to_string(),

@@ -30,7 +30,14 @@ pub fn run(a: Args) -> Result<()> {
             a.cell_mm
         )));
     }
-    let world = World::load(&a.world)?;
+    let world = World::load_or_builtin(Some(&a.world))?;
+    let cells = (world.size_mm[0] / a.cell_mm).ceil() * (world.size_mm[1] / a.cell_mm).ceil();
+    if cells > 400e6 {
+        return Err(Error::Usage(format!(
+            "--cell-mm {} gives {cells:.0} pixels for {}; use a larger cell",
+            a.cell_mm, world.name
+        )));
+    }
     let r = TruthRaster::of_world(&world, a.cell_mm);
     write_png(&a.out, &GreyImage::from_truth(&r.cells, r.cols, r.rows))?;
     println!(

@@ -1,7 +1,7 @@
 //! The 12-10-1 perceptron of the inverse sensor model (DESIGN §6), in f32.
 //!
-//! This is the CPU reference that the WGSL kernel (`shaders/ism_fuse.wgsl`) is
-//! diffed against: the operation order below is the shader's. The first layer
+//! This is the CPU reference that the WGSL kernels (`shaders/fuse.wgsl`,
+//! `shaders/ism.wgsl`) are diffed against: the operation order below is the shader's. The first layer
 //! is split in two: the sensor half (inputs f0..f7) is the same for every cell
 //! of a stop and is computed once per stop ([`Network::stop_pre`]); the position
 //! half (f8..f11) is per cell ([`Network::eval_cell`]).
@@ -42,8 +42,9 @@ impl Network {
     }
 
     /// The output for one point given the stop's `pre` and the point's position
-    /// features `pf = [f8, f9, f10, f11]`. Order: z_j = pre_j + ((w·f8 + w·f9) + (w·f10 + w·f11))
-    /// as `dot(vec4, vec4)` is usually evaluated; the GPU tolerance covers other orders.
+    /// features `pf = [f8, f9, f10, f11]`. Order: z_j = pre_j + (w·f8 + w·f9 + w·f10 + w·f11),
+    /// summed left to right as the generated WGSL writes it; the GPU tolerance covers
+    /// fused multiply-adds.
     #[inline]
     pub fn eval_with_pre(&self, pre: &[f32; ISM_HIDDEN], pf: &[f32; 4]) -> f32 {
         let mut out = self.b2;

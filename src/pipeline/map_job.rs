@@ -218,6 +218,9 @@ pub struct RunInfo<'a> {
     pub backend: String,
     pub options: &'a MapOptions,
     pub model_source: String,
+    /// The log file the run was read from: copied byte for byte into the output (a real
+    /// robot's extra fields survive). `None` (a simulated run): the log is written.
+    pub log_file: Option<&'a Path>,
 }
 
 fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
@@ -312,8 +315,8 @@ pub fn metrics_markdown(results: &[MapResult]) -> String {
 
 /// Writes the output folder atomically: with one variant its files sit in `out`;
 /// with several, one subfolder each plus `maps.png` (side by side, with the ground
-/// truth when a world is known) and `metrics.json` listing them all. The run log is
-/// copied to `out/run.jsonl`.
+/// truth when a world is known) and `metrics.json` listing them all. The run log goes
+/// to `out/run.jsonl` (copied from its file, or written for a simulated run).
 pub fn write_outputs(
     out: &Path,
     results: &[MapResult],
@@ -362,7 +365,13 @@ pub fn write_outputs(
             serde_json::to_string_pretty(&json!({ "maps": all })).expect("JSON of plain values");
         crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())?;
     }
-    info.log.save(&dir.join("run.jsonl"))?;
+    match info.log_file {
+        Some(src) => {
+            let bytes = std::fs::read(src).map_err(|e| Error::io(src, e))?;
+            crate::output::write_bytes(dir.join("run.jsonl"), &bytes)?;
+        }
+        None => info.log.save(&dir.join("run.jsonl"))?,
+    }
     dir.commit()?;
     Ok(())
 }

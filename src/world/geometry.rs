@@ -1,6 +1,6 @@
 //! Geometry on obstacles: ray casting, containment, distance.
 
-use super::shape::ShapeKind;
+use super::shape::{rotation, ShapeKind};
 
 /// Where a ray first meets an obstacle.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,7 +25,7 @@ impl ShapeKind {
                 half,
                 angle,
             } => {
-                let (s, c) = angle.sin_cos();
+                let (s, c) = rotation(angle);
                 let rx = origin[0] - center[0];
                 let ry = origin[1] - center[1];
                 // Ray in the box frame.
@@ -97,7 +97,7 @@ impl ShapeKind {
                 half,
                 angle,
             } => {
-                let (s, c) = angle.sin_cos();
+                let (s, c) = rotation(angle);
                 let rx = p[0] - center[0];
                 let ry = p[1] - center[1];
                 let qx = (c * rx + s * ry).abs() - half[0];
@@ -155,6 +155,24 @@ mod tests {
         };
         let (t, n) = c.ray_cast([0.0, 0.0], [0.0, 1.0]).unwrap();
         assert!((t - 40.0).abs() < 1e-9 && (n[1] + 1.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn faces_of_walls_at_quarter_turns_are_exact() {
+        for (from, to) in [
+            ([0.0, 0.0], [0.0, 100.0]),
+            ([100.0, 0.0], [0.0, 0.0]),
+            ([0.0, 100.0], [0.0, 0.0]),
+        ] {
+            let w = ShapeKind::wall(from, to, 10.0);
+            // A point exactly on the face at x = 5 or y = ±5 is inside (on) the wall.
+            let on_face = if from[0] == to[0] {
+                [5.0, 50.0]
+            } else {
+                [50.0, 5.0]
+            };
+            assert_eq!(w.signed_distance(on_face), 0.0, "{from:?}->{to:?}");
+        }
     }
 
     #[test]

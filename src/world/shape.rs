@@ -46,7 +46,7 @@ impl ShapeKind {
                 half,
                 angle,
             } => {
-                let (s, c) = angle.sin_cos();
+                let (s, c) = rotation(angle);
                 let ex = (c * half[0]).abs() + (s * half[1]).abs();
                 let ey = (s * half[0]).abs() + (c * half[1]).abs();
                 [
@@ -64,4 +64,20 @@ impl ShapeKind {
             ],
         }
     }
+}
+
+/// sin and cos of a box's angle, with quarter turns exact: `cos(π/2)` is 6e-17 in
+/// floating point, which would put points on the faces of vertical walls a hair
+/// outside them (and those of horizontal ones inside), making rasters lopsided.
+#[inline]
+pub fn rotation(angle: f64) -> (f64, f64) {
+    let (mut s, mut c) = angle.sin_cos();
+    if s.abs() < 1e-12 {
+        s = 0.0;
+        c = c.signum();
+    } else if c.abs() < 1e-12 {
+        c = 0.0;
+        s = s.signum();
+    }
+    (s, c)
 }

@@ -213,14 +213,6 @@ impl World {
         Ok(world)
     }
 
-    /// Is the point inside an obstacle (or outside the map)?
-    pub fn is_occupied(&self, p: [f64; 2]) -> bool {
-        if p[0] < 0.0 || p[1] < 0.0 || p[0] > self.size_mm[0] || p[1] > self.size_mm[1] {
-            return true;
-        }
-        self.shapes.iter().any(|s| s.kind.contains(p))
-    }
-
     /// Is the point inside an obstacle? (Points outside the map are not.)
     pub fn in_obstacle(&self, p: [f64; 2]) -> bool {
         self.shapes.iter().any(|s| s.kind.contains(p))
