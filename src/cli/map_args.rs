@@ -127,7 +127,9 @@ impl MapArgs {
             )));
         }
         let (cols, rows) = match (&self.size, world) {
-            (Some(s), _) => pair::<usize>(s, 'x', "--size")?,
+            (Some(s), _) => {
+                crate::cli::bench::parse_size(s).map_err(|e| Error::Usage(format!("--size {e}")))?
+            }
             (None, Some(w)) => (
                 (w.size_mm[0] / self.cell_mm as f64).ceil() as usize,
                 (w.size_mm[1] / self.cell_mm as f64).ceil() as usize,

@@ -86,8 +86,33 @@ pub fn evaluation_region(
         )));
     }
 
-    // Flood fill over free cells, 4-connected.
+    let mut region = reachable_free(truth, cols, rows, start_cell);
+
+    // Occupied cells near the reachable free space.
+    let d2 = squared_distance_to(&region, cols, rows);
+    let radius_cells = (WALL_FACE_MM / f64::from(cell_mm)).max(1.0);
+    let limit = radius_cells * radius_cells * (1.0 + 1e-9);
+    for (i, cell) in region.iter_mut().enumerate() {
+        if truth[i] != 0 && d2[i] <= limit {
+            *cell = true;
+        }
+    }
+    Ok(region)
+}
+
+/// The free cells (truth 0) 4-connected to `start_cell` (col, row), by flood fill; all
+/// `false` when the start cell is outside the grid or occupied.
+pub fn reachable_free(
+    truth: &[u8],
+    cols: usize,
+    rows: usize,
+    start_cell: (usize, usize),
+) -> Vec<bool> {
     let mut region = vec![false; cols * rows];
+    let (sc, sr) = start_cell;
+    if sc >= cols || sr >= rows || truth[sr * cols + sc] != 0 {
+        return region;
+    }
     let mut stack = vec![sr * cols + sc];
     region[sr * cols + sc] = true;
     while let Some(i) = stack.pop() {
@@ -111,17 +136,7 @@ pub fn evaluation_region(
             visit(i + cols);
         }
     }
-
-    // Occupied cells near the reachable free space.
-    let d2 = squared_distance_to(&region, cols, rows);
-    let radius_cells = (WALL_FACE_MM / f64::from(cell_mm)).max(1.0);
-    let limit = radius_cells * radius_cells * (1.0 + 1e-9);
-    for (i, cell) in region.iter_mut().enumerate() {
-        if truth[i] != 0 && d2[i] <= limit {
-            *cell = true;
-        }
-    }
-    Ok(region)
+    region
 }
 
 /// Squared Euclidean distance (in cells²) from every cell's centre to the nearest

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use serde_json::{Map, Value};
 
 use crate::constants::{ISM_HIDDEN, ISM_INPUTS};
+use crate::error::top_level_key_line;
 use crate::ism::network::Network;
 use crate::output::atomic;
 use crate::{Error, Result};
@@ -261,25 +262,6 @@ fn kind(v: &Value) -> String {
     }
 }
 
-/// 1-based line of the first `"key":` in `text` (1 if not found).
-fn key_line(text: &str, key: &str) -> usize {
-    let pat = format!("\"{key}\"");
-    let mut from = 0;
-    while let Some(i) = text[from..].find(&pat) {
-        let at = from + i;
-        let rest = text[at + pat.len()..].trim_start();
-        if rest.starts_with(':') {
-            return line_of(text, at);
-        }
-        from = at + pat.len();
-    }
-    1
-}
-
-fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
-}
-
 /// A JSON syntax error, with a clearer message for the non-JSON numbers other tools
 /// write for non-finite floats (NaN, Infinity), naming the key they belong to.
 fn syntax_error(text: &str, path: &Path, e: &serde_json::Error) -> Error {
@@ -358,7 +340,7 @@ impl Parser<'_> {
     fn err(&self, key: &str, field: &str, message: String) -> Error {
         Error::parse(
             PathBuf::from(self.path),
-            key_line(self.text, key),
+            top_level_key_line(self.text, key).unwrap_or(1),
             field,
             message,
         )
@@ -445,8 +427,8 @@ mod tests {
     #[test]
     fn key_lines_and_last_keys() {
         let t = "{\n  \"a\": 1,\n  \"b\": [1,\n 2]\n}";
-        assert_eq!(key_line(t, "b"), 3);
-        assert_eq!(key_line(t, "zz"), 1);
+        assert_eq!(top_level_key_line(t, "b"), Some(3));
+        assert_eq!(top_level_key_line(t, "zz"), None);
         assert_eq!(
             last_key_before(t, t.find("2]").unwrap()).as_deref(),
             Some("b")

@@ -22,7 +22,7 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::constants::WHEELBASE_MM;
-use crate::error::{Error, Result};
+use crate::error::{top_level_key_line, Error, Result};
 
 /// The `format` value of a calibration file.
 pub const CALIBRATION_FORMAT: &str = "gridfuse-calib/1";
@@ -212,47 +212,6 @@ impl CalibrationFile {
             .map_err(|e| Error::invalid(path, format!("refusing to write: {e}")))?;
         crate::output::atomic::write_bytes(path, self.to_json_string().as_bytes())
     }
-}
-
-/// The 1-based line where `"key":` appears as a key of the top-level object, if it does
-/// (a small scanner that skips strings and nested objects/arrays).
-fn top_level_key_line(text: &str, key: &str) -> Option<usize> {
-    let bytes = text.as_bytes();
-    let mut depth = 0usize;
-    let mut line = 1usize;
-    let mut i = 0usize;
-    while i < bytes.len() {
-        match bytes[i] {
-            b'\n' => line += 1,
-            b'{' | b'[' => depth += 1,
-            b'}' | b']' => depth = depth.saturating_sub(1),
-            b'"' => {
-                let start = i + 1;
-                let mut j = start;
-                while j < bytes.len() && bytes[j] != b'"' {
-                    if bytes[j] == b'\\' {
-                        j += 1;
-                    }
-                    j += 1;
-                }
-                let end = j.min(bytes.len());
-                let s = &text[start..end];
-                let start_line = line;
-                line += s.matches('\n').count();
-                let mut k = end + 1;
-                while k < bytes.len() && bytes[k].is_ascii_whitespace() {
-                    k += 1;
-                }
-                if depth == 1 && s == key && bytes.get(k) == Some(&b':') {
-                    return Some(start_line);
-                }
-                i = end;
-            }
-            _ => {}
-        }
-        i += 1;
-    }
-    None
 }
 
 #[cfg(test)]

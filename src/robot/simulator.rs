@@ -215,29 +215,10 @@ pub fn coverage(world: &World, path: &[Pose], cell_mm: f64) -> (usize, usize) {
     let raster = crate::world::TruthRaster::of_world(world, cell_mm);
     let (cols, rows) = (raster.cols, raster.rows);
     // Reachable free cells: flood fill over centres from the start cell.
-    let mut free = vec![false; cols * rows];
-    if let Some((c, r)) = raster.cell_of([world.start.x, world.start.y]) {
-        let mut stack = vec![(c, r)];
-        while let Some((c, r)) = stack.pop() {
-            let i = r * cols + c;
-            if free[i] || raster.cells[i] != 0 {
-                continue;
-            }
-            free[i] = true;
-            if c > 0 {
-                stack.push((c - 1, r));
-            }
-            if r > 0 {
-                stack.push((c, r - 1));
-            }
-            if c + 1 < cols {
-                stack.push((c + 1, r));
-            }
-            if r + 1 < rows {
-                stack.push((c, r + 1));
-            }
-        }
-    }
+    let free = match raster.cell_of([world.start.x, world.start.y]) {
+        Some(start) => crate::fusion::metrics::reachable_free(&raster.cells, cols, rows, start),
+        None => vec![false; cols * rows],
+    };
     let mut visited = vec![false; cols * rows];
     let rr = ROBOT_RADIUS_MM;
     for p in path {

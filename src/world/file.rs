@@ -80,10 +80,7 @@ pub(crate) struct CircleSpec {
     pub material: Option<String>,
 }
 
-/// 1-based line of a byte offset.
-pub(crate) fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].matches('\n').count() + 1
-}
+pub(crate) use crate::error::line_of;
 
 /// The field a TOML/serde error message talks about, if it names one.
 pub(crate) fn field_of(message: &str, text: &str, span: Option<std::ops::Range<usize>>) -> String {
