@@ -118,10 +118,11 @@ impl RunArgs {
 pub fn summary_line(world: &World, s: &SimSummary) -> String {
     let (vis, free) = coverage(world, &s.path, 50.0);
     format!(
-        "{}: {} stops, {} collisions avoided (steps cut short at an obstacle), {} pose corrections, coverage {:.1}% of {} free 50 mm cells, mean pose error {:.1} mm / {:.2} deg",
+        "{}: {} stops, {} collisions avoided (steps cut short at an obstacle), {} escapes from traps, {} pose corrections, coverage {:.1}% of {} free 50 mm cells, mean pose error {:.1} mm / {:.2} deg",
         world.name,
         s.stops,
         s.bumps,
+        s.escapes,
         s.calibrations,
         100.0 * vis as f64 / free.max(1) as f64,
         free,

@@ -4,7 +4,8 @@
 //! an obstacle on one side speeds up the wheel on that side and slows the other. To
 //! cover an arena in 1000 stops we add (our choice): Gaussian jitter on each wheel,
 //! random wander turns that start now and then and last a few steps, and an escape
-//! manoeuvre (back off, then spin a random angle) after a bump.
+//! manoeuvre (back off, then spin a random angle) after a bump or when the robot has
+//! not got anywhere for a while (see [`ExploreParams::stuck_window_steps`]).
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -39,6 +40,13 @@ pub struct ExploreParams {
     pub wander_strength: f64,
     /// Longest wander turn, steps.
     pub wander_max_steps: u32,
+    /// Stuck detection: when the position dead-reckoned from the raw encoder counts moved
+    /// less than `stuck_mm` over
+    /// the last `stuck_window_steps` steps (a Braitenberg trap, e.g. between a wall and
+    /// an obstacle where both sides cancel), the escape manoeuvre runs as after a bump.
+    pub stuck_window_steps: usize,
+    /// See `stuck_window_steps`, mm.
+    pub stuck_mm: f64,
 }
 
 impl Default for ExploreParams {
@@ -48,8 +56,10 @@ impl Default for ExploreParams {
             max_speed: 6.0,
             jitter: 0.4,
             wander_prob: 0.05,
-            wander_strength: 2.0,
+            wander_strength: 3.0,
             wander_max_steps: 12,
+            stuck_window_steps: 40,
+            stuck_mm: 20.0,
         }
     }
 }

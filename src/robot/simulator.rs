@@ -63,6 +63,8 @@ pub struct SimSummary {
     pub bumps: usize,
     /// Pose corrections (paper §VI).
     pub calibrations: usize,
+    /// Escape manoeuvres started because the robot was stuck (not after bumps).
+    pub escapes: usize,
     /// Mean position error of the odometric pose at the stops, mm.
     pub mean_pose_error_mm: f64,
     /// Mean heading error of the odometric pose at the stops, degrees.
@@ -86,6 +88,13 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
         ..Default::default()
     };
     let (mut err_mm, mut err_deg) = (0.0, 0.0);
+    // Recent positions dead-reckoned from the raw encoder counts (nominal wheel model,
+    // never corrected), for the explorer's stuck detection: what the robot itself can
+    // tell, and independent of the odometry configuration, so that the true path is too.
+    let mut raw = world.start;
+    let window = cfg.explore.stuck_window_steps.max(1);
+    let mut recent: std::collections::VecDeque<Pose> =
+        std::collections::VecDeque::with_capacity(window + 1);
     for stop in 0..cfg.stops {
         let mut bumps = 0u32;
         let mut calibrated = false;
@@ -105,9 +114,19 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
             truth = pose;
             summary.path.push(truth);
             odo.step(dl, dr);
+            raw = crate::odometry::odometry_step(raw, dl, dr, &Calibration::nominal());
+            recent.push_back(raw);
             if bumped {
                 bumps += 1;
                 explorer.bumped(&mut rng);
+                recent.clear();
+            } else if recent.len() > window {
+                let oldest = recent.pop_front().expect("non-empty");
+                if oldest.distance(raw) < cfg.explore.stuck_mm {
+                    summary.escapes += 1;
+                    explorer.bumped(&mut rng);
+                    recent.clear();
+                }
             }
             if let Some(policy) = &cfg.recalibration {
                 if let Some(c) = policy.check(&mut odo, truth, &mut place_rng) {

@@ -104,8 +104,24 @@ impl World {
                 ));
             }
             let refl = material(&s.material, &w.span(), format!("{label}.material"))?;
+            // The map must hold the segment and its thickness; the square caps that
+            // close corners may stick out (a wall drawn edge to edge is fine).
+            let core = ShapeKind::wall(s.from, s.to, 0.0);
+            let core = match core {
+                ShapeKind::Box {
+                    center,
+                    half,
+                    angle,
+                } => ShapeKind::Box {
+                    center,
+                    half: [half[0], t / 2.0],
+                    angle,
+                },
+                other => other,
+            };
             shapes.push((
                 w.span(),
+                core,
                 Shape {
                     kind: ShapeKind::wall(s.from, s.to, t),
                     reflectivity: refl,
@@ -134,6 +150,7 @@ impl World {
             };
             shapes.push((
                 r.span(),
+                kind,
                 Shape {
                     kind,
                     reflectivity: refl,
@@ -159,6 +176,7 @@ impl World {
             };
             shapes.push((
                 c.span(),
+                kind,
                 Shape {
                     kind,
                     reflectivity: refl,
@@ -166,8 +184,8 @@ impl World {
                 },
             ));
         }
-        for (span, shape) in &shapes {
-            let b = shape.kind.bounds();
+        for (span, core, shape) in &shapes {
+            let b = core.bounds();
             let tol = 1e-9;
             if b[0] < -tol || b[1] < -tol || b[2] > size[0] + tol || b[3] > size[1] + tol {
                 return Err(err(
@@ -192,7 +210,7 @@ impl World {
             name,
             size_mm: size,
             start,
-            shapes: shapes.into_iter().map(|(_, s)| s).collect(),
+            shapes: shapes.into_iter().map(|(_, _, s)| s).collect(),
             path: Some(path.to_path_buf()),
         };
         if !world.disc_fits(start.x, start.y, ROBOT_RADIUS_MM) {
