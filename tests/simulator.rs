@@ -205,3 +205,51 @@ fn a_step_into_a_wall_is_cut_short_and_never_overlaps() {
         775.0 - 29.0 - pose.x
     );
 }
+
+/// A long arena with a cylinder 100 mm below the top wall: without stuck detection the
+/// robot sat between them for 958 of 1000 stops (Braitenberg's two sides cancel).
+#[test]
+fn the_explorer_escapes_braitenberg_traps() {
+    let text = r#"
+size_mm = [1200.0, 500.0]
+start = { pose = [100.0, 250.0, -30.0] }
+[[wall]]
+from = [0.0, 5.0]
+to = [1200.0, 5.0]
+[[wall]]
+from = [0.0, 495.0]
+to = [1200.0, 495.0]
+[[wall]]
+from = [5.0, 0.0]
+to = [5.0, 500.0]
+[[wall]]
+from = [1195.0, 0.0]
+to = [1195.0, 500.0]
+[[circle]]
+center = [300.0, 350.0]
+radius_mm = 40.0
+"#;
+    let world = World::parse(text, Path::new("trap.toml")).unwrap();
+    let (log, summary) = simulate(
+        &world,
+        &IrModel::default(),
+        &SimConfig {
+            seed: 1,
+            ..SimConfig::default()
+        },
+    );
+    let mut counts = std::collections::HashMap::new();
+    for s in &log.stops {
+        let t = s.true_pose.unwrap();
+        *counts
+            .entry(((t.x / 100.0) as i32, (t.y / 100.0) as i32))
+            .or_insert(0usize) += 1;
+    }
+    let worst = counts.values().copied().max().unwrap();
+    assert!(worst < 250, "{worst} of 1000 stops in one 100 mm cell");
+    let (visited, free) = coverage(&world, &summary.path, 50.0);
+    assert!(
+        visited as f64 > 0.5 * free as f64,
+        "coverage {visited} of {free}"
+    );
+}

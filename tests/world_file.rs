@@ -114,6 +114,19 @@ fn obstacle_outside_the_map_is_an_error() {
 }
 
 #[test]
+fn walls_may_run_edge_to_edge() {
+    // The square caps that close corners stick out past the map; the wall itself fits.
+    let text = "size_mm = [300.0, 200.0]\nstart = { pose = [150.0, 100.0, 0.0] }\n[[wall]]\nfrom = [0.0, 5.0]\nto = [300.0, 5.0]\n";
+    let w = parse(text).unwrap();
+    assert!(w.in_obstacle([0.5, 5.0]) && w.in_obstacle([299.5, 5.0]));
+    // But a wall whose thickness leaves the map is an error.
+    let text = text
+        .replace("[0.0, 5.0]", "[0.0, 2.0]")
+        .replace("[300.0, 5.0]", "[300.0, 2.0]");
+    expect_parse_error(&text, 3, "wall[0]");
+}
+
+#[test]
 fn start_inside_an_obstacle_is_an_error() {
     let msg = expect_parse_error(
         &GOOD.replace("pose = [100.0, 100.0, 90.0]", "pose = [250.0, 150.0, 0.0]"),

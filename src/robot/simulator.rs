@@ -94,7 +94,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
     let mut raw = world.start;
     let window = cfg.explore.stuck_window_steps.max(1);
     let mut recent: std::collections::VecDeque<Pose> =
-        std::collections::VecDeque::with_capacity(window + 1);
+        std::collections::VecDeque::with_capacity(window.min(4096) + 1);
     for stop in 0..cfg.stops {
         let mut bumps = 0u32;
         let mut calibrated = false;
