@@ -1,20 +1,10 @@
 //! The binary: bad input exits non-zero with one clear message and leaves no output.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
-fn gridfuse(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gridfuse"))
-        .args(args)
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::gridfuse;
+
+use std::path::Path;
 
 fn world_case(dir: &Path, name: &str, text: &str) -> (i32, String, bool) {
     let w = dir.join(format!("{name}.toml"));

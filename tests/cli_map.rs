@@ -1,19 +1,8 @@
 //! `gridfuse map` / `fuse` end to end: the output folder and its files.
 
-use std::process::Command;
+mod common;
 
-fn gridfuse(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gridfuse"))
-        .args(args)
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::gridfuse;
 
 #[test]
 fn map_all_rules_writes_every_output_then_fuse_rerenders_at_another_resolution() {

@@ -2,29 +2,16 @@
 //! with the shipped model, every rule, both priors, with and without the belief
 //! clamp, plus stops at the map's edges and corners.
 
+mod common;
 mod gpu_support;
 
 use gridfuse::fusion::cpu_mapper::{fuse_stops, observed_mask};
 use gridfuse::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use gridfuse::gpu::GpuMapper;
 use gridfuse::ism::Model;
-use gridfuse::robot::simulator::{simulate, SimConfig};
-use gridfuse::robot::IrModel;
-use gridfuse::world::World;
 
 fn run_stops() -> Vec<MapStop> {
-    let world = World::builtin("four_boxes").unwrap();
-    let base = SimConfig::default();
-    let calibration =
-        gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
-    let (log, _) = simulate(
-        &world,
-        &IrModel::default(),
-        &SimConfig {
-            calibration,
-            ..base
-        },
-    );
+    let (_, log) = common::default_four_boxes_run();
     let mut stops: Vec<MapStop> = log
         .stops
         .iter()

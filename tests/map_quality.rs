@@ -1,29 +1,16 @@
 //! The paper's product: a 1000-stop map of four_boxes with the shipped model.
 
+mod common;
+
 use std::path::Path;
 
 use gridfuse::fusion::{FusionRule, PriorMode};
 use gridfuse::ism::Model;
 use gridfuse::pipeline::map_job::{select_stops, MapResult};
 use gridfuse::pipeline::{Backend, MapJob, MapOptions, PoseSource, SaturationPolicy};
-use gridfuse::robot::simulator::{simulate, SimConfig};
-use gridfuse::robot::IrModel;
-use gridfuse::world::World;
 
 fn maps(poses: PoseSource, variants: Vec<(FusionRule, PriorMode)>) -> Vec<MapResult> {
-    let world = World::builtin("four_boxes").unwrap();
-    // As `gridfuse map` runs by default: UMBmark-corrected odometry + periodic correction.
-    let base = SimConfig::default();
-    let calibration =
-        gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
-    let (log, _) = simulate(
-        &world,
-        &IrModel::default(),
-        &SimConfig {
-            calibration,
-            ..base
-        },
-    );
+    let (world, log) = common::default_four_boxes_run();
     let model = Model::default_model();
     let options = MapOptions {
         variants,

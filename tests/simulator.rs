@@ -87,7 +87,7 @@ fn pose_error_falls_with_umbmark_and_periodic_correction() {
         seed: 9,
         ..SimConfig::default()
     };
-    let cal = gridfuse::cli::simulate::umbmark_calibration(&base.wheels, base.seed).unwrap();
+    let cal = base.clone().with_umbmark().unwrap().calibration;
     let run = |calibration: Calibration, recalibration: Option<RecalibrationPolicy>| {
         simulate(
             &world,

@@ -4,11 +4,8 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-
-use crate::odometry::{umbmark, Calibration, RecalibrationPolicy, UmbmarkConfig};
-use crate::robot::simulator::{coverage, simulate, SimConfig, SimSummary};
+use crate::odometry::{Calibration, RecalibrationPolicy};
+use crate::robot::simulator::{coverage, simulate, umbmark_calibration, SimConfig, SimSummary};
 use crate::robot::wheels::WheelParams;
 use crate::robot::IrModel;
 use crate::world::World;
@@ -164,18 +161,6 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
     }
     out.pop();
     Ok(out)
-}
-
-/// UMBmark in the simulator with the default experiment, seeded from the run's seed.
-pub fn umbmark_calibration(wheels: &WheelParams, seed: u64) -> Result<Calibration> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x554d_424d_4152_4b00);
-    let report = umbmark(
-        wheels,
-        &Calibration::nominal(),
-        &UmbmarkConfig::default(),
-        &mut rng,
-    )?;
-    Ok(report.calibration)
 }
 
 pub fn run(a: Args) -> Result<()> {

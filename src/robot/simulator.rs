@@ -12,12 +12,13 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
 use crate::constants::{MM_PER_COUNT, N_SENSORS, ROBOT_RADIUS_MM, WHEELBASE_MM};
-use crate::odometry::{Calibration, Odometry, RecalibrationPolicy};
+use crate::odometry::{umbmark, Calibration, Odometry, RecalibrationPolicy, UmbmarkConfig};
 use crate::robot::braitenberg::{ExploreParams, Explorer};
 use crate::robot::wheels::{arc_step, WheelParams};
 use crate::robot::{IrModel, Pose};
 use crate::runlog::{LogHeader, LogStop, RunLog};
 use crate::world::World;
+use crate::Result;
 
 /// Everything that shapes a simulated run.
 #[derive(Debug, Clone)]
@@ -52,6 +53,30 @@ impl Default for SimConfig {
             explore: ExploreParams::default(),
             collision_substeps: 8,
         }
+    }
+}
+
+/// UMBmark in the simulator with the default experiment, seeded from the run's seed.
+pub fn umbmark_calibration(wheels: &WheelParams, seed: u64) -> Result<Calibration> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x554d_424d_4152_4b00);
+    let report = umbmark(
+        wheels,
+        &Calibration::nominal(),
+        &UmbmarkConfig::default(),
+        &mut rng,
+    )?;
+    Ok(report.calibration)
+}
+
+impl SimConfig {
+    /// This configuration with its odometry corrected by UMBmark, run first in the
+    /// simulator on the same wheels (what `gridfuse simulate` and `map` do by default).
+    pub fn with_umbmark(self) -> Result<SimConfig> {
+        let calibration = umbmark_calibration(&self.wheels, self.seed)?;
+        Ok(SimConfig {
+            calibration,
+            ..self
+        })
     }
 }
 

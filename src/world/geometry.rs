@@ -15,6 +15,15 @@ pub struct RayHit {
     pub shape: usize,
 }
 
+/// A world point in the frame of a box centred at `center` and turned by the angle
+/// whose sine and cosine are `s`, `c`.
+#[inline]
+fn to_box_frame(p: [f64; 2], center: [f64; 2], s: f64, c: f64) -> [f64; 2] {
+    let rx = p[0] - center[0];
+    let ry = p[1] - center[1];
+    [c * rx + s * ry, -s * rx + c * ry]
+}
+
 impl ShapeKind {
     /// Distance along the unit ray `origin + t·dir` (t > 0) to the surface and the
     /// outward normal there. A ray starting inside the shape returns `None`.
@@ -26,10 +35,8 @@ impl ShapeKind {
                 angle,
             } => {
                 let (s, c) = rotation(angle);
-                let rx = origin[0] - center[0];
-                let ry = origin[1] - center[1];
                 // Ray in the box frame.
-                let o = [c * rx + s * ry, -s * rx + c * ry];
+                let o = to_box_frame(origin, center, s, c);
                 let d = [c * dir[0] + s * dir[1], -s * dir[0] + c * dir[1]];
                 let mut t_enter = f64::NEG_INFINITY;
                 let mut t_exit = f64::INFINITY;
@@ -98,10 +105,9 @@ impl ShapeKind {
                 angle,
             } => {
                 let (s, c) = rotation(angle);
-                let rx = p[0] - center[0];
-                let ry = p[1] - center[1];
-                let qx = (c * rx + s * ry).abs() - half[0];
-                let qy = (-s * rx + c * ry).abs() - half[1];
+                let q = to_box_frame(p, center, s, c);
+                let qx = q[0].abs() - half[0];
+                let qy = q[1].abs() - half[1];
                 let outside = qx.max(0.0).hypot(qy.max(0.0));
                 let inside = qx.max(qy).min(0.0);
                 outside + inside
