@@ -15,6 +15,7 @@
 pub mod cli;
 pub mod constants;
 pub mod error;
+pub mod eval;
 pub mod fusion;
 pub mod gpu;
 pub mod ism;

@@ -1,0 +1,1 @@
+//! Seeded generation of valid worlds in the world file format.
