@@ -101,6 +101,6 @@ pub fn run(a: Args) -> Result<()> {
     let mut backend = Backend::open(a.map.backend, a.map.verbose)?;
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
-    println!("{}", summary_line(&world, &summary));
+    println!("{}", summary_line(&world, &log, &summary));
     map_log(&log, None, Some(&world), &a.map, &mut backend, &a.out)
 }

@@ -2,14 +2,28 @@
 
 use std::path::PathBuf;
 
-use clap::Args as ClapArgs;
+use clap::{Args as ClapArgs, ValueEnum};
 
+use crate::eval::coverage::explore_report;
 use crate::odometry::{Calibration, RecalibrationPolicy};
-use crate::robot::simulator::{coverage, simulate, umbmark_calibration, SimConfig, SimSummary};
+use crate::robot::simulator::{
+    replay_odometry, simulate, umbmark_calibration, ExplorerKind, SimConfig, SimSummary,
+};
 use crate::robot::wheels::WheelParams;
 use crate::robot::IrModel;
+use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
+
+/// `--explorer`: which explorer drives the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExplorerChoice {
+    /// Braitenberg avoidance steered toward places not yet visited (the default).
+    Frontier,
+    /// The plain Braitenberg wanderer (jitter, wander turns, random escapes); it gets
+    /// trapped in some worlds.
+    Braitenberg,
+}
 
 /// Options shared by `simulate` and `map`: the world, the run and the odometry.
 #[derive(Debug, Clone, ClapArgs)]
@@ -48,6 +62,10 @@ pub struct RunArgs {
     /// Periodic pose correction threshold, mm of weighted travel (0 = never).
     #[arg(long, default_value_t = crate::odometry::DEFAULT_RECALIBRATE_MM)]
     pub recalibrate_mm: f64,
+    /// The explorer: frontier (steers by its odometric pose toward unvisited places)
+    /// or braitenberg (the plain wanderer).
+    #[arg(long, value_enum, default_value_t = ExplorerChoice::Frontier)]
+    pub explorer: ExplorerChoice,
 }
 
 /// Explore, stop N times, record per stop the readings, their average, the true and the
@@ -106,33 +124,39 @@ impl RunArgs {
             calibration,
             recalibration: (self.recalibrate_mm > 0.0)
                 .then(|| RecalibrationPolicy::with_threshold_mm(self.recalibrate_mm)),
+            explorer: match self.explorer {
+                ExplorerChoice::Frontier => ExplorerKind::default(),
+                ExplorerChoice::Braitenberg => ExplorerKind::Braitenberg,
+            },
             ..SimConfig::default()
         })
     }
 }
 
-/// The one-line summary, and the pose errors of the three odometry variants.
-pub fn summary_line(world: &World, s: &SimSummary) -> String {
-    let (vis, free) = coverage(world, &s.path, 50.0);
+/// The one-line summary of a run: stops, collisions, escapes, corrections, exploration
+/// coverage and trapping ([`crate::eval::coverage`], on the stops' true poses) and the
+/// mean pose error.
+pub fn summary_line(world: &World, log: &RunLog, s: &SimSummary) -> String {
+    let poses: Vec<_> = log.stops.iter().filter_map(|st| st.true_pose).collect();
+    let report = explore_report(world, &poses);
     format!(
-        "{}: {} stops, {} collisions avoided (steps cut short at an obstacle), {} escapes from traps, {} pose corrections, coverage {:.1}% of {} free 50 mm cells, mean pose error {:.1} mm / {:.2} deg",
+        "{}: {} stops, {} collisions avoided (steps cut short at an obstacle), {} escapes from traps, {} pose corrections, {}, mean pose error {:.1} mm / {:.2} deg",
         world.name,
         s.stops,
         s.bumps,
         s.escapes,
         s.calibrations,
-        100.0 * vis as f64 / free.max(1) as f64,
-        free,
+        report.summary(),
         s.mean_pose_error_mm,
         s.mean_heading_error_deg
     )
 }
 
-/// The same run (same true path: the odometry does not steer) with nominal odometry,
-/// UMBmark-corrected odometry, and corrected odometry plus periodic correction.
-/// The corrected variants use the run's own calibration (from `--calibration` or
-/// UMBmark), or UMBmark when the run is nominal.
-pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Result<String> {
+/// The pose errors of three odometry variants on the run's own true path (its encoder
+/// counts replayed, [`replay_odometry`]): nominal, UMBmark-corrected, and corrected plus
+/// periodic correction. The corrected variants use the run's own calibration (from
+/// `--calibration` or UMBmark), or UMBmark when the run is nominal.
+pub fn odometry_comparison(world: &World, summary: &SimSummary, cfg: &SimConfig) -> Result<String> {
     let umb = if cfg.calibration == Calibration::nominal() {
         umbmark_calibration(&cfg.wheels, cfg.seed)?
     } else {
@@ -146,18 +170,10 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
         ("umbmark", umb, None),
         ("umbmark+periodic", umb, Some(policy)),
     ];
-    let mut out = String::from("mean pose error:");
+    let mut out = String::from("mean pose error on this path:");
     for (name, calibration, recalibration) in variants {
-        let c = SimConfig {
-            calibration,
-            recalibration,
-            ..cfg.clone()
-        };
-        let (_, s) = simulate(world, ir, &c);
-        out.push_str(&format!(
-            " {name} {:.1} mm / {:.2} deg;",
-            s.mean_pose_error_mm, s.mean_heading_error_deg
-        ));
+        let (mm, deg) = replay_odometry(world.start, summary, calibration, recalibration, cfg.seed);
+        out.push_str(&format!(" {name} {mm:.1} mm / {deg:.2} deg;"));
     }
     out.pop();
     Ok(out)
@@ -169,9 +185,9 @@ pub fn run(a: Args) -> Result<()> {
     let ir = IrModel::default();
     let (log, summary) = simulate(&world, &ir, &cfg);
     // Everything that can fail comes before the log is written.
-    let comparison = odometry_comparison(&world, &ir, &cfg)?;
+    let comparison = odometry_comparison(&world, &summary, &cfg)?;
     log.save(&a.out)?;
-    println!("{}", summary_line(&world, &summary));
+    println!("{}", summary_line(&world, &log, &summary));
     println!("{comparison}");
     Ok(())
 }

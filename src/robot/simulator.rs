@@ -1,11 +1,19 @@
 //! The stop-and-sense simulation loop (paper §VI's algorithm, steps 1–5 less the mapping).
 //!
-//! The robot explores in discrete steps (Braitenberg + wandering), fully stopping after
-//! each; every `steps_per_stop` steps it stops, takes 10 readings of each sensor, and the
-//! stop is recorded with its true pose and the pose its odometry believes. The true
-//! motion comes from [`WheelParams`]; a step that would make the body overlap an obstacle
-//! is cut at the last free point of its arc (a bump), and only the counts actually turned
-//! reach the encoders.
+//! The robot explores in discrete steps, fully stopping after each; every
+//! `steps_per_stop` steps it stops, takes 10 readings of each sensor, and the stop is
+//! recorded with its true pose and the pose its odometry believes. The true motion comes
+//! from [`WheelParams`]; a step that would make the body overlap an obstacle is cut at
+//! the last free point of its arc (a bump), and only the counts actually turned reach the
+//! encoders.
+//!
+//! The explorer ([`ExplorerKind`]) is by default the frontier explorer
+//! ([`crate::robot::frontier`]): Braitenberg avoidance steered toward places its memory
+//! has not seen, in the frame of the robot's own odometric estimate. A real robot
+//! navigates by what it believes, so the true path depends on the odometry configuration
+//! (calibration, periodic correction); [`replay_odometry`] compares odometry variants on
+//! one true path. The paper-style Braitenberg wanderer ([`ExplorerKind::Braitenberg`])
+//! does not read the estimate.
 
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -14,6 +22,7 @@ use serde_json::json;
 use crate::constants::{MM_PER_COUNT, N_SENSORS, ROBOT_RADIUS_MM, WHEELBASE_MM};
 use crate::odometry::{umbmark, Calibration, Odometry, RecalibrationPolicy, UmbmarkConfig};
 use crate::robot::braitenberg::{ExploreParams, Explorer};
+use crate::robot::frontier::{FrontierExplorer, FrontierParams};
 use crate::robot::wheels::{arc_step, WheelParams};
 use crate::robot::{IrModel, Pose};
 use crate::runlog::{LogHeader, LogStop, RunLog};
@@ -35,7 +44,10 @@ pub struct SimConfig {
     pub calibration: Calibration,
     /// Periodic pose correction (paper §VI); `None` = never.
     pub recalibration: Option<RecalibrationPolicy>,
-    /// Exploration parameters.
+    /// Which explorer drives (default: the frontier explorer).
+    pub explorer: ExplorerKind,
+    /// The Braitenberg wanderer's parameters, and the stuck detection both explorers
+    /// share ([`ExploreParams::stuck_window_steps`], [`ExploreParams::stuck_mm`]).
     pub explore: ExploreParams,
     /// Collision checks per step along the arc.
     pub collision_substeps: usize,
@@ -50,8 +62,64 @@ impl Default for SimConfig {
             wheels: WheelParams::default(),
             calibration: Calibration::nominal(),
             recalibration: Some(RecalibrationPolicy::default()),
+            explorer: ExplorerKind::default(),
             explore: ExploreParams::default(),
             collision_substeps: 8,
+        }
+    }
+}
+
+/// The explorer that drives a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ExplorerKind {
+    /// Braitenberg avoidance steered by a visit memory toward new places (the default;
+    /// [`crate::robot::frontier`]).
+    Frontier(FrontierParams),
+    /// The Braitenberg wanderer with jitter, wander turns and random escapes
+    /// ([`crate::robot::braitenberg`]; `SimConfig::explore` holds its parameters). It
+    /// gets trapped in some worlds (a gap between a small obstacle and a wall, a narrow
+    /// pinch); kept for comparison (`--explorer braitenberg`).
+    Braitenberg,
+}
+
+impl Default for ExplorerKind {
+    fn default() -> Self {
+        ExplorerKind::Frontier(FrontierParams::default())
+    }
+}
+
+/// The explorer of one run.
+enum Driver {
+    Braitenberg(Explorer),
+    Frontier(Box<FrontierExplorer>),
+}
+
+impl Driver {
+    fn new(cfg: &SimConfig) -> Driver {
+        match cfg.explorer {
+            ExplorerKind::Braitenberg => Driver::Braitenberg(Explorer::new(cfg.explore)),
+            ExplorerKind::Frontier(p) => Driver::Frontier(Box::new(FrontierExplorer::new(p))),
+        }
+    }
+
+    fn step(&mut self, reading: &[u16; N_SENSORS], est: Pose, rng: &mut ChaCha8Rng) -> (i32, i32) {
+        match self {
+            Driver::Braitenberg(e) => e.step(reading, rng),
+            Driver::Frontier(e) => e.step(reading, est, rng),
+        }
+    }
+
+    fn bumped(&mut self, rng: &mut ChaCha8Rng) {
+        match self {
+            Driver::Braitenberg(e) => e.bumped(rng),
+            Driver::Frontier(e) => e.bumped(rng),
+        }
+    }
+
+    fn stuck(&mut self, rng: &mut ChaCha8Rng) {
+        match self {
+            Driver::Braitenberg(e) => e.bumped(rng),
+            Driver::Frontier(e) => e.stuck(rng),
         }
     }
 }
@@ -94,28 +162,34 @@ pub struct SimSummary {
     pub mean_pose_error_mm: f64,
     /// Mean heading error of the odometric pose at the stops, degrees.
     pub mean_heading_error_deg: f64,
-    /// Every true pose after every step (for coverage and overlap checks).
+    /// Every true pose after every step, the start first (for overlap checks).
     pub path: Vec<Pose>,
+    /// The encoder counts `(left, right)` actually turned at every step (`path[k + 1]`
+    /// is the pose after `counts[k]`), for [`replay_odometry`].
+    pub counts: Vec<(i32, i32)>,
+    /// The steps per stop of the run.
+    pub steps_per_stop: usize,
 }
 
 /// Runs the simulation; returns the log and a summary.
 pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSummary) {
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut explorer = Explorer::new(cfg.explore);
+    let mut explorer = Driver::new(cfg);
     let mut truth = world.start;
     let mut odo = Odometry::new(cfg.calibration, world.start);
-    // Placement errors of the pose corrections draw from their own stream, so the true
-    // path does not depend on the odometry configuration.
-    let mut place_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9e37_79b9_7f4a_7c15);
+    // Placement errors of the pose corrections draw from their own stream (the one
+    // `replay_odometry` draws from).
+    let mut place_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ PLACEMENT_STREAM);
     let mut stops = Vec::with_capacity(cfg.stops);
     let mut summary = SimSummary {
         path: vec![truth],
+        steps_per_stop: cfg.steps_per_stop,
         ..Default::default()
     };
     let (mut err_mm, mut err_deg) = (0.0, 0.0);
     // Recent positions dead-reckoned from the raw encoder counts (nominal wheel model,
     // never corrected), for the explorer's stuck detection: what the robot itself can
-    // tell, and independent of the odometry configuration, so that the true path is too.
+    // tell over a short window, unaffected by pose corrections.
     let mut raw = world.start;
     let window = cfg.explore.stuck_window_steps.max(1);
     let mut recent: std::collections::VecDeque<Pose> =
@@ -126,7 +200,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
         let mut correction = None;
         for _ in 0..cfg.steps_per_stop {
             let reading = ir.read_all(world, truth, &mut rng);
-            let (cl, cr) = explorer.step(&reading, &mut rng);
+            let (cl, cr) = explorer.step(&reading, odo.pose, &mut rng);
             let (pose, dl, dr, bumped) = move_with_collisions(
                 world,
                 &cfg.wheels,
@@ -138,6 +212,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
             );
             truth = pose;
             summary.path.push(truth);
+            summary.counts.push((dl, dr));
             odo.step(dl, dr);
             raw = crate::odometry::odometry_step(raw, dl, dr, &Calibration::nominal());
             recent.push_back(raw);
@@ -149,7 +224,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
                 let oldest = recent.pop_front().expect("non-empty");
                 if oldest.distance(raw) < cfg.explore.stuck_mm {
                     summary.escapes += 1;
-                    explorer.bumped(&mut rng);
+                    explorer.stuck(&mut rng);
                     recent.clear();
                 }
             }
@@ -196,6 +271,14 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
         "slip": cfg.wheels.slip,
     });
     header.extra.insert("stops".into(), cfg.stops.into());
+    header.extra.insert(
+        "explorer".into(),
+        match cfg.explorer {
+            ExplorerKind::Frontier(_) => "frontier",
+            ExplorerKind::Braitenberg => "braitenberg",
+        }
+        .into(),
+    );
     header
         .extra
         .insert("steps_per_stop".into(), cfg.steps_per_stop.into());
@@ -252,35 +335,41 @@ pub fn move_with_collisions<R: rand::Rng + ?Sized>(
     }
 }
 
-/// Share of the free area's `cell_mm` cells that the robot's body covered at some step:
-/// a cell counts as free when its centre is free and reachable from the start (flood
-/// fill), and as visited when its centre was under the body. Returns (visited, free).
-pub fn coverage(world: &World, path: &[Pose], cell_mm: f64) -> (usize, usize) {
-    let raster = crate::world::TruthRaster::of_world(world, cell_mm);
-    let (cols, rows) = (raster.cols, raster.rows);
-    // Reachable free cells: flood fill over centres from the start cell.
-    let free = match raster.cell_of([world.start.x, world.start.y]) {
-        Some(start) => crate::fusion::metrics::reachable_free(&raster.cells, cols, rows, start),
-        None => vec![false; cols * rows],
-    };
-    let mut visited = vec![false; cols * rows];
-    let rr = ROBOT_RADIUS_MM;
-    for p in path {
-        let c0 = ((p.x - rr) / cell_mm).floor().max(0.0) as usize;
-        let r0 = ((p.y - rr) / cell_mm).floor().max(0.0) as usize;
-        let c1 = (((p.x + rr) / cell_mm).ceil() as usize).min(cols.saturating_sub(1));
-        let r1 = (((p.y + rr) / cell_mm).ceil() as usize).min(rows.saturating_sub(1));
-        for r in r0..=r1 {
-            for c in c0..=c1 {
-                let x = (c as f64 + 0.5) * cell_mm;
-                let y = (r as f64 + 0.5) * cell_mm;
-                if (x - p.x).hypot(y - p.y) <= rr {
-                    visited[r * cols + c] = true;
-                }
-            }
+/// Seed offset of the pose corrections' placement errors.
+const PLACEMENT_STREAM: u64 = 0x9e37_79b9_7f4a_7c15;
+
+/// The mean pose error (mm, degrees) at the stops of a finished run's true path had its
+/// odometry been `calibration` with `recalibration`: the run's encoder counts replayed
+/// through that odometry, the corrections drawing their placement errors from the run
+/// seed's stream as [`simulate`] does. With the run's own configuration this gives the
+/// run's own figures; with others, a comparison on the same path (the path itself was
+/// steered by the run's odometry).
+pub fn replay_odometry(
+    start: Pose,
+    summary: &SimSummary,
+    calibration: Calibration,
+    recalibration: Option<RecalibrationPolicy>,
+    seed: u64,
+) -> (f64, f64) {
+    let mut odo = Odometry::new(calibration, start);
+    let mut place_rng = ChaCha8Rng::seed_from_u64(seed ^ PLACEMENT_STREAM);
+    let per_stop = summary.steps_per_stop.max(1);
+    let (mut err_mm, mut err_deg, mut n) = (0.0, 0.0, 0usize);
+    for (k, &(dl, dr)) in summary.counts.iter().enumerate() {
+        let truth = summary.path[k + 1];
+        odo.step(dl, dr);
+        if let Some(policy) = &recalibration {
+            policy.check(&mut odo, truth, &mut place_rng);
+        }
+        if (k + 1) % per_stop == 0 {
+            err_mm += odo.pose.distance(truth);
+            err_deg += odo.pose.heading_error(truth).to_degrees();
+            n += 1;
         }
     }
-    let n_free = free.iter().filter(|&&f| f).count();
-    let n_vis = free.iter().zip(&visited).filter(|(&f, &v)| f && v).count();
-    (n_vis, n_free)
+    if n == 0 {
+        (0.0, 0.0)
+    } else {
+        (err_mm / n as f64, err_deg / n as f64)
+    }
 }

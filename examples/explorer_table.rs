@@ -1,0 +1,112 @@
+//! Exploration coverage and trapping over worlds and seeds: the table in the README.
+//!
+//! `cargo run --release --example explorer_table -- [--stops N] [--seeds A..B]
+//! [--explorer frontier|braitenberg] WORLD.toml…` (a world may be `builtin:NAME`).
+
+use std::path::Path;
+
+use gridfuse::eval::coverage::{explore_report_in, ReachableSpace};
+use gridfuse::robot::simulator::{simulate, ExplorerKind, SimConfig};
+use gridfuse::robot::IrModel;
+use gridfuse::world::World;
+
+fn main() -> gridfuse::Result<()> {
+    let mut stops = 1000usize;
+    let mut seeds = 1..=5u64;
+    let mut explorer = ExplorerKind::default();
+    let mut worlds = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--stops" => stops = args.next().and_then(|v| v.parse().ok()).expect("--stops N"),
+            "--seeds" => {
+                let v = args.next().expect("--seeds A..B");
+                let (a, b) = v.split_once("..").expect("--seeds A..B");
+                seeds = a.parse().expect("seed")..=b.parse().expect("seed");
+            }
+            "--explorer" => {
+                explorer = match args.next().as_deref() {
+                    Some("frontier") => ExplorerKind::default(),
+                    Some("braitenberg") => ExplorerKind::Braitenberg,
+                    other => panic!("--explorer frontier|braitenberg, got {other:?}"),
+                }
+            }
+            "--set" => {
+                let kv = args.next().expect("--set NAME=VALUE");
+                let (k, v) = kv.split_once('=').expect("--set NAME=VALUE");
+                let v: f64 = v.parse().expect("a number");
+                let ExplorerKind::Frontier(p) = &mut explorer else {
+                    panic!("--set applies to the frontier explorer")
+                };
+                match k {
+                    "cell_mm" => p.cell_mm = v,
+                    "heading_gain" => p.heading_gain = v,
+                    "max_heading_turn" => p.max_heading_turn = v,
+                    "heading_off_reading" => p.heading_off_reading = v,
+                    "min_forward" => p.min_forward = v,
+                    "front_clear_reading" => p.front_clear_reading = v,
+                    "diagonal_clear_reading" => p.diagonal_clear_reading = v,
+                    "mark_reading" => p.mark_reading = v,
+                    "visit_weight" => p.visit_weight = v,
+                    "marked_cost" => p.marked_cost = v,
+                    "min_marks" => p.min_marks = v as u32,
+                    "fail_penalty" => p.fail_penalty = v as u32,
+                    "stuck_hardness" => p.stuck_hardness = v as u32,
+                    "bump_hardness" => p.bump_hardness = v as u32,
+                    "cost_noise" => p.cost_noise = v,
+                    "lookahead_cells" => p.lookahead_cells = v as usize,
+                    "replan_steps" => p.replan_steps = v as u32,
+                    "budget_base" => p.budget_base = v as u32,
+                    "budget_per_cell" => p.budget_per_cell = v as u32,
+                    "commit_steps" => p.commit_steps = v as u32,
+                    "jitter" => p.jitter = v,
+                    _ => panic!("unknown parameter {k}"),
+                }
+            }
+            _ => worlds.push(a),
+        }
+    }
+    let ir = IrModel::default();
+    println!("| world | seed | coverage | max cell share | barely moved | bumps | escapes |");
+    println!("|---|---|---|---|---|---|---|");
+    for w in &worlds {
+        let world = World::load_or_builtin(Some(Path::new(w)))?;
+        let space = ReachableSpace::of_world(&world);
+        let (mut cov, mut share, mut barely, mut bumps) = (Vec::new(), Vec::new(), 0, 0);
+        for seed in seeds.clone() {
+            let cfg = SimConfig {
+                stops,
+                seed,
+                explorer,
+                ..SimConfig::default()
+            }
+            .with_umbmark()?;
+            let (log, s) = simulate(&world, &ir, &cfg);
+            let poses: Vec<_> = log.stops.iter().filter_map(|s| s.true_pose).collect();
+            let r = explore_report_in(&space, world.start, &poses);
+            println!(
+                "| {} | {seed} | {:.3} | {:.3} {:?} | {} | {} | {} |",
+                world.name, r.coverage, r.max_cell_share, r.max_cell, r.barely_moved, s.bumps,
+                s.escapes
+            );
+            cov.push(r.coverage);
+            share.push(r.max_cell_share);
+            barely += r.barely_moved;
+            bumps += s.bumps;
+        }
+        let n = cov.len() as f64;
+        let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
+        let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
+        println!(
+            "| **{}** | mean (min) | **{:.3}** ({:.3}) | {:.3} (max {:.3}) | {:.0} | {:.0} | |",
+            world.name,
+            cov.iter().sum::<f64>() / n,
+            min(&cov),
+            share.iter().sum::<f64>() / n,
+            max(&share),
+            barely as f64 / n,
+            bumps as f64 / n
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,392 @@
+//! The default explorer: Braitenberg obstacle avoidance steered toward places it has
+//! not been (our design; paper §VI only says the robot explores in discrete steps).
+//!
+//! Each step the wheel speeds are Webots' Braitenberg response
+//! ([`WEBOTS_MATRIX`] applied to 1 − s/512), split into a forward part v and a turn ω,
+//! plus:
+//! - **a heading toward somewhere new**: the robot keeps a [`VisitMemory`] of 50 mm
+//!   cells in the frame it knows (its odometric estimate) — steps spent per cell, and
+//!   obstacle sightings from readings ≥ [`FrontierParams::mark_reading`]. It picks a
+//!   target by a breadth-first search over the cells it has been in: the nearest
+//!   unknown cell next to them (a frontier), or a visited cell whose visits make it
+//!   cheap, whichever costs least (path length + `visit_weight`·visits + penalties +
+//!   seeded noise), and turns toward a cell a few steps along the path. The turn is
+//!   damped near obstacles, so Braitenberg keeps the body clear and the robot still
+//!   goes close to surfaces (frontier cells lie along them).
+//! - **keep going**: when the way ahead is clear (front readings below
+//!   `front_clear_reading`) v is at least `min_forward`, so readings alike on both
+//!   sides (a gap between an obstacle and a wall) do not stop or reverse the robot.
+//! - **a way out that goes somewhere new**: after a bump, when stuck (the simulator's
+//!   stuck detection), or when a target takes more than its step budget, the target's
+//!   cell is penalised (a failed attempt counts like visits), the robot backs off,
+//!   turns in place toward a newly planned target and then holds that heading for
+//!   `commit_steps` (a minimum straight run; Braitenberg still avoids obstacles).
+//! - Gaussian jitter on each wheel, and noise in the target costs: seeded randomness.
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::constants::{
+    N_SENSORS, ROBOT_RADIUS_MM, SENSOR_DIRECTION_DEG, SENSOR_POSITION_DEG, TABLE1_DISTANCE_MM,
+    TABLE1_S2_MEAN, TABLE1_S7_MEAN,
+};
+use crate::robot::braitenberg::WEBOTS_MATRIX;
+use crate::robot::pose::wrap_angle;
+use crate::robot::visit_memory::{Cell, Plan, PlanWeights, VisitMemory};
+use crate::robot::Pose;
+
+/// Parameters of the frontier explorer. Speeds are in Braitenberg units (one unit =
+/// `counts_per_unit` encoder counts per step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontierParams {
+    /// Encoder counts per speed unit per step (20 counts = 1.67 mm).
+    pub counts_per_unit: f64,
+    /// Largest |wheel speed|, units.
+    pub max_speed: f64,
+    /// σ of the per-step jitter on each wheel, units.
+    pub jitter: f64,
+    /// Memory cell side, mm.
+    pub cell_mm: f64,
+    /// Turn per radian of heading error toward the waypoint, units/rad.
+    pub heading_gain: f64,
+    /// Largest turn the heading adds, units.
+    pub max_heading_turn: f64,
+    /// The largest reading at which the heading term is fully off (it fades in
+    /// linearly below), 0..1023.
+    pub heading_off_reading: f64,
+    /// Smallest forward speed when the way ahead is clear, units.
+    pub min_forward: f64,
+    /// "Clear ahead": sensors 2 and 3 (straight ahead) below this, 0..1023.
+    pub front_clear_reading: f64,
+    /// A reading at least this marks an obstacle sighting in the memory, 0..1023.
+    pub mark_reading: f64,
+    /// Target cost per step spent in a visited cell, cells of path.
+    pub visit_weight: f64,
+    /// Target cost of a never-visited cell with obstacle sightings, cells of path.
+    pub marked_cost: f64,
+    /// Sightings that make a cell "marked".
+    pub min_marks: u32,
+    /// Penalty added to a target's cell when an attempt on it fails, cells of path.
+    pub fail_penalty: u32,
+    /// Added to the cost of passing through the cell where the robot got stuck, cells.
+    pub stuck_hardness: u32,
+    /// Added to the cost of passing through the cell where the robot bumped, cells.
+    pub bump_hardness: u32,
+    /// "Clear ahead" also needs sensors 1 and 4 (±45°) below this, 0..1023.
+    pub diagonal_clear_reading: f64,
+    /// Noise in target costs: uniform in [0, this), cells of path.
+    pub cost_noise: f64,
+    /// Waypoint: this many cells along the path (or the target when nearer).
+    pub lookahead_cells: usize,
+    /// Plan again every this many steps (the target is kept while it is reachable).
+    pub replan_steps: u32,
+    /// Step budget of a target: `budget_base + budget_per_cell`·path cells.
+    pub budget_base: u32,
+    /// See `budget_base`.
+    pub budget_per_cell: u32,
+    /// Steps of the minimum straight run after an escape turn.
+    pub commit_steps: u32,
+    /// Longest turn in place toward the new heading after an escape, steps.
+    pub max_turn_steps: u32,
+}
+
+impl Default for FrontierParams {
+    fn default() -> Self {
+        FrontierParams {
+            counts_per_unit: 20.0,
+            max_speed: 6.0,
+            jitter: 0.4,
+            cell_mm: 50.0,
+            heading_gain: 3.0,
+            max_heading_turn: 2.5,
+            heading_off_reading: 700.0,
+            min_forward: 2.0,
+            front_clear_reading: 300.0,
+            mark_reading: 150.0,
+            visit_weight: 0.25,
+            marked_cost: 8.0,
+            min_marks: 2,
+            fail_penalty: 12,
+            stuck_hardness: 8,
+            bump_hardness: 2,
+            diagonal_clear_reading: 800.0,
+            cost_noise: 2.0,
+            lookahead_cells: 2,
+            replan_steps: 5,
+            budget_base: 20,
+            budget_per_cell: 8,
+            commit_steps: 12,
+            max_turn_steps: 12,
+        }
+    }
+}
+
+/// What the explorer is doing.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    /// Braitenberg plus the heading toward the waypoint.
+    Go,
+    /// Backing off after a bump or when stuck, this many steps left.
+    Back(u32),
+    /// Turning in place toward the heading, at most this many steps left.
+    Turn(u32),
+    /// Holding the heading (stronger, never faded), this many steps left.
+    Commit(u32),
+}
+
+/// The frontier explorer's state between steps.
+#[derive(Debug, Clone)]
+pub struct FrontierExplorer {
+    pub params: FrontierParams,
+    memory: Option<VisitMemory>,
+    plan: Option<Plan>,
+    /// Steps spent on the current target.
+    target_steps: u32,
+    /// Steps since the last plan.
+    since_plan: u32,
+    /// The heading the robot steers to, radians (odometric frame).
+    heading: Option<f64>,
+    mode: Mode,
+    /// Escapes started (bumps, stuck, budget).
+    pub escapes: usize,
+}
+
+impl FrontierExplorer {
+    pub fn new(params: FrontierParams) -> Self {
+        FrontierExplorer {
+            params,
+            memory: None,
+            plan: None,
+            target_steps: 0,
+            since_plan: 0,
+            heading: None,
+            mode: Mode::Go,
+            escapes: 0,
+        }
+    }
+
+    /// The current target cell and whether it is a frontier (unknown) cell.
+    pub fn target(&self) -> Option<(Cell, bool)> {
+        self.plan.as_ref().map(|p| (p.target, p.frontier))
+    }
+
+    /// The heading the robot steers toward, radians in the odometric frame.
+    pub fn heading(&self) -> Option<f64> {
+        self.heading
+    }
+
+    /// A short description of what the explorer is doing (for debugging output).
+    pub fn mode_name(&self) -> String {
+        format!("{:?}", self.mode)
+    }
+
+    /// The memory so far (none before the first step).
+    pub fn memory(&self) -> Option<&VisitMemory> {
+        self.memory.as_ref()
+    }
+
+    /// Wheel speeds for the next step, as encoder counts `(left, right)`, from one
+    /// reading and the robot's own pose estimate.
+    pub fn step<R: Rng + ?Sized>(
+        &mut self,
+        reading: &[u16; N_SENSORS],
+        est: Pose,
+        rng: &mut R,
+    ) -> (i32, i32) {
+        let p = self.params;
+        let memory = self
+            .memory
+            .get_or_insert_with(|| VisitMemory::new(p.cell_mm, est.x, est.y));
+        memory.visit(est.x, est.y);
+        for (i, &s) in reading.iter().enumerate() {
+            if f64::from(s) >= p.mark_reading {
+                let d = reading_distance(i, f64::from(s));
+                let a = SENSOR_POSITION_DEG[i].to_radians();
+                let dir = SENSOR_DIRECTION_DEG[i].to_radians();
+                let (r, x0, y0) = (ROBOT_RADIUS_MM, a.cos(), a.sin());
+                for extra in [0.0, 0.5 * p.cell_mm] {
+                    let q = est.to_world([
+                        r * x0 + (d + extra) * dir.cos(),
+                        r * y0 + (d + extra) * dir.sin(),
+                    ]);
+                    memory.mark(q[0], q[1]);
+                }
+            }
+        }
+
+        self.target_steps += 1;
+        self.since_plan += 1;
+        let here = memory.cell_of(est.x, est.y);
+        let reached = self.plan.as_ref().is_some_and(|pl| pl.target == here);
+        let over_budget = self.plan.as_ref().is_some_and(|pl| {
+            self.target_steps > p.budget_base + p.budget_per_cell * pl.path.len() as u32
+        });
+        if over_budget {
+            let t = self.plan.as_ref().expect("a plan").target;
+            memory.penalize(t, p.fail_penalty);
+            self.escapes += 1;
+        }
+        if self.plan.is_none() || reached || over_budget || self.since_plan >= p.replan_steps {
+            self.replan(here, reached || over_budget, rng);
+        }
+        self.heading = self.waypoint_heading(est);
+
+        // Braitenberg response, split into forward and turn parts.
+        let mut bl = 0.0;
+        let mut br = 0.0;
+        for i in 0..N_SENSORS {
+            let f = 1.0 - f64::from(reading[i]) / 512.0;
+            bl += WEBOTS_MATRIX[i][0] * f;
+            br += WEBOTS_MATRIX[i][1] * f;
+        }
+        let mut v = 0.5 * (bl + br);
+        let mut w = 0.5 * (br - bl);
+        let ahead = f64::from(reading[2].max(reading[3]));
+        let diagonal = f64::from(reading[1].max(reading[4]));
+        let clear_ahead = ahead < p.front_clear_reading && diagonal < p.diagonal_clear_reading;
+        let nearest = reading[0..6].iter().copied().max().unwrap_or(0) as f64;
+        let err = self.heading.map_or(0.0, |h| wrap_angle(h - est.theta));
+        let heading_turn = (p.heading_gain * err).clamp(-p.max_heading_turn, p.max_heading_turn);
+        let fade = (1.0 - nearest / p.heading_off_reading).clamp(0.0, 1.0);
+        match self.mode {
+            Mode::Back(n) => {
+                self.mode = if n > 1 {
+                    Mode::Back(n - 1)
+                } else {
+                    Mode::Turn(p.max_turn_steps)
+                };
+                v = -2.0;
+                w = 0.0;
+            }
+            Mode::Turn(n) => {
+                if err.abs() < 0.25 || n <= 1 {
+                    self.mode = Mode::Commit(p.commit_steps);
+                } else {
+                    self.mode = Mode::Turn(n - 1);
+                }
+                v = 0.0;
+                w = 3.0 * err.signum();
+            }
+            Mode::Commit(n) => {
+                self.mode = if n > 1 { Mode::Commit(n - 1) } else { Mode::Go };
+                w += heading_turn;
+                if clear_ahead {
+                    v = v.max(p.min_forward);
+                }
+            }
+            Mode::Go => {
+                w += heading_turn * fade;
+                if clear_ahead {
+                    v = v.max(p.min_forward);
+                }
+                // Turning hard toward the heading: slow down, turn nearer the spot.
+                v *= 0.5 + 0.5 * err.cos().max(0.0);
+            }
+        }
+        let n = Normal::new(0.0, p.jitter.max(1e-12)).expect("valid σ");
+        let l = v - w + n.sample(rng);
+        let r = v + w + n.sample(rng);
+        let c = |x: f64| (x.clamp(-p.max_speed, p.max_speed) * p.counts_per_unit).round() as i32;
+        (c(l), c(r))
+    }
+
+    /// After a bump: the cell gets harder to pass, the target is penalised; back off
+    /// and go somewhere new.
+    pub fn bumped<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        self.escape(self.params.bump_hardness, rng);
+    }
+
+    /// Stuck (the robot has not got anywhere for a while): as after a bump, the cell
+    /// made much harder to pass.
+    pub fn stuck<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        self.escape(self.params.stuck_hardness, rng);
+    }
+
+    fn escape<R: Rng + ?Sized>(&mut self, hardness: u32, rng: &mut R) {
+        let p = self.params;
+        self.escapes += 1;
+        if let (Some(m), Some(pl)) = (self.memory.as_mut(), self.plan.as_ref()) {
+            let here = pl.path[0];
+            m.penalize(pl.target, p.fail_penalty);
+            m.harden(here, hardness);
+            self.replan(here, true, rng);
+        }
+        self.mode = Mode::Back(2);
+    }
+
+    fn replan<R: Rng + ?Sized>(&mut self, here: Cell, new_target: bool, rng: &mut R) {
+        let p = self.params;
+        let Some(memory) = self.memory.as_ref() else {
+            return;
+        };
+        self.since_plan = 0;
+        // Keep the target while it is reachable: plan afresh only when asked or when
+        // the search finds it no longer (the path is recomputed from here).
+        let weights = PlanWeights {
+            visit: p.visit_weight,
+            marked: p.marked_cost,
+            min_marks: p.min_marks,
+        };
+        let fresh = memory.plan(here, &weights, || rng.gen::<f64>() * p.cost_noise);
+        let kept = if new_target {
+            None
+        } else {
+            self.plan
+                .as_ref()
+                .and_then(|old| path_to(memory, here, old.target, old.frontier))
+        };
+        match kept {
+            Some(pl) => self.plan = Some(pl),
+            None => {
+                self.plan = fresh;
+                self.target_steps = 0;
+            }
+        }
+    }
+
+    fn waypoint_heading(&self, est: Pose) -> Option<f64> {
+        let (memory, plan) = (self.memory.as_ref()?, self.plan.as_ref()?);
+        let k = self.params.lookahead_cells.min(plan.path.len() - 1).max(1);
+        let c = memory.centre(*plan.path.get(k).unwrap_or(&plan.target));
+        let (dx, dy) = (c[0] - est.x, c[1] - est.y);
+        (dx.hypot(dy) > 1e-9).then(|| dy.atan2(dx))
+    }
+}
+
+/// The current path from `here` to `target` (None when it is no longer reachable or
+/// a frontier target has been visited).
+fn path_to(memory: &VisitMemory, here: Cell, target: Cell, frontier: bool) -> Option<Plan> {
+    if frontier && memory.is_known_free(target) {
+        return None;
+    }
+    if here == target {
+        return None;
+    }
+    memory.path_between(here, target).map(|path| Plan {
+        target,
+        path,
+        cost: 0.0,
+        frontier,
+    })
+}
+
+/// A distance estimate from a reading, mm from the sensor (Table I's mean row,
+/// interpolated; sensor 7's row for the rear sensors).
+pub fn reading_distance(sensor: usize, s: f64) -> f64 {
+    let row = if sensor >= 6 {
+        &TABLE1_S7_MEAN
+    } else {
+        &TABLE1_S2_MEAN
+    };
+    let d = &TABLE1_DISTANCE_MM;
+    if s >= row[0] {
+        return d[0];
+    }
+    for k in 1..row.len() {
+        if s >= row[k] {
+            let t = (row[k - 1] - s) / (row[k - 1] - row[k]).max(1e-9);
+            return d[k - 1] + t * (d[k] - d[k - 1]);
+        }
+    }
+    d[d.len() - 1]
+}
