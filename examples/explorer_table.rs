@@ -40,17 +40,21 @@ fn main() -> gridfuse::Result<()> {
                 };
                 match k {
                     "cell_mm" => p.cell_mm = v,
+                    "explore_mm" => p.explore_mm = v,
                     "heading_gain" => p.heading_gain = v,
                     "max_heading_turn" => p.max_heading_turn = v,
                     "heading_off_reading" => p.heading_off_reading = v,
                     "min_forward" => p.min_forward = v,
+                    "cruise" => p.cruise = v,
                     "front_clear_reading" => p.front_clear_reading = v,
                     "diagonal_clear_reading" => p.diagonal_clear_reading = v,
                     "mark_reading" => p.mark_reading = v,
+                    "mark_behind_mm" => p.mark_behind_mm = v,
                     "visit_weight" => p.visit_weight = v,
                     "marked_cost" => p.marked_cost = v,
                     "min_marks" => p.min_marks = v as u32,
                     "fail_penalty" => p.fail_penalty = v as u32,
+                    "give_up_penalty" => p.give_up_penalty = v as u32,
                     "stuck_hardness" => p.stuck_hardness = v as u32,
                     "bump_hardness" => p.bump_hardness = v as u32,
                     "cost_noise" => p.cost_noise = v,
@@ -59,6 +63,7 @@ fn main() -> gridfuse::Result<()> {
                     "budget_base" => p.budget_base = v as u32,
                     "budget_per_cell" => p.budget_per_cell = v as u32,
                     "commit_steps" => p.commit_steps = v as u32,
+                    "near_budget" => p.near_budget = v as u32,
                     "jitter" => p.jitter = v,
                     _ => panic!("unknown parameter {k}"),
                 }
@@ -67,8 +72,8 @@ fn main() -> gridfuse::Result<()> {
         }
     }
     let ir = IrModel::default();
-    println!("| world | seed | coverage | max cell share | barely moved | bumps | escapes |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("| world | seed | coverage | max cell share | barely moved | bumps | escapes | coverage at 250/500/750 | stops by clearance <10/10–30/30–60/>60 mm |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for w in &worlds {
         let world = World::load_or_builtin(Some(Path::new(w)))?;
         let space = ReachableSpace::of_world(&world);
@@ -84,10 +89,27 @@ fn main() -> gridfuse::Result<()> {
             let (log, s) = simulate(&world, &ir, &cfg);
             let poses: Vec<_> = log.stops.iter().filter_map(|s| s.true_pose).collect();
             let r = explore_report_in(&space, world.start, &poses);
+            let partial: Vec<String> = [4, 2, 4]
+                .iter()
+                .zip([1, 1, 3])
+                .map(|(&d, m)| {
+                    let n = poses.len() * m / d;
+                    format!("{:.2}", explore_report_in(&space, world.start, &poses[..n]).coverage)
+                })
+                .collect();
+            let mut bins = [0usize; 4];
+            for p in &poses {
+                let mut c = p.x.min(p.y).min(world.size_mm[0] - p.x).min(world.size_mm[1] - p.y);
+                for sh in &world.shapes {
+                    c = c.min(sh.kind.signed_distance([p.x, p.y]));
+                }
+                let c = c - 29.0;
+                bins[if c < 10.0 { 0 } else if c < 30.0 { 1 } else if c < 60.0 { 2 } else { 3 }] += 1;
+            }
             println!(
-                "| {} | {seed} | {:.3} | {:.3} {:?} | {} | {} | {} |",
+                "| {} | {seed} | {:.3} | {:.3} {:?} | {} | {} | {} | {} | {}/{}/{}/{} |",
                 world.name, r.coverage, r.max_cell_share, r.max_cell, r.barely_moved, s.bumps,
-                s.escapes
+                s.escapes, partial.join("/"), bins[0], bins[1], bins[2], bins[3]
             );
             cov.push(r.coverage);
             share.push(r.max_cell_share);
@@ -98,7 +120,7 @@ fn main() -> gridfuse::Result<()> {
         let min = |v: &[f64]| v.iter().cloned().fold(f64::INFINITY, f64::min);
         let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
         println!(
-            "| **{}** | mean (min) | **{:.3}** ({:.3}) | {:.3} (max {:.3}) | {:.0} | {:.0} | |",
+            "| **{}** | mean (min) | **{:.3}** ({:.3}) | {:.3} (max {:.3}) | {:.0} | {:.0} | | | |",
             world.name,
             cov.iter().sum::<f64>() / n,
             min(&cov),

@@ -32,7 +32,7 @@ use crate::constants::{
 };
 use crate::robot::braitenberg::WEBOTS_MATRIX;
 use crate::robot::pose::wrap_angle;
-use crate::robot::visit_memory::{Cell, Plan, PlanWeights, VisitMemory};
+use crate::robot::visit_memory::{Cell, Plan, PlanWeights, TargetKind, VisitMemory};
 use crate::robot::Pose;
 
 /// Parameters of the frontier explorer. Speeds are in Braitenberg units (one unit =
@@ -47,6 +47,9 @@ pub struct FrontierParams {
     pub jitter: f64,
     /// Memory cell side, mm.
     pub cell_mm: f64,
+    /// Cells whose centre comes this close to the robot's estimated centre count as
+    /// explored, mm.
+    pub explore_mm: f64,
     /// Turn per radian of heading error toward the waypoint, units/rad.
     pub heading_gain: f64,
     /// Largest turn the heading adds, units.
@@ -54,12 +57,19 @@ pub struct FrontierParams {
     /// The largest reading at which the heading term is fully off (it fades in
     /// linearly below), 0..1023.
     pub heading_off_reading: f64,
-    /// Smallest forward speed when the way ahead is clear, units.
+    /// Smallest forward speed when the way ahead is clear, units (near obstacles).
     pub min_forward: f64,
+    /// Smallest forward speed when the way ahead is clear and nothing is near, units
+    /// (it fades to `min_forward` as the nearest reading rises to
+    /// `heading_off_reading`).
+    pub cruise: f64,
     /// "Clear ahead": sensors 2 and 3 (straight ahead) below this, 0..1023.
     pub front_clear_reading: f64,
-    /// A reading at least this marks an obstacle sighting in the memory, 0..1023.
+    /// A reading at least this marks an obstacle sighting in the memory, 0..1023: at
+    /// the point the reading's distance (Table I, wood) puts it on the sensor's axis.
     pub mark_reading: f64,
+    /// A second sighting this far behind the first, mm (0: the same point again).
+    pub mark_behind_mm: f64,
     /// Target cost per step spent in a visited cell, cells of path.
     pub visit_weight: f64,
     /// Target cost of a never-visited cell with obstacle sightings, cells of path.
@@ -68,6 +78,8 @@ pub struct FrontierParams {
     pub min_marks: u32,
     /// Penalty added to a target's cell when an attempt on it fails, cells of path.
     pub fail_penalty: u32,
+    /// Penalty at which a never-visited cell is given up (see [`VisitMemory`]).
+    pub give_up_penalty: u32,
     /// Added to the cost of passing through the cell where the robot got stuck, cells.
     pub stuck_hardness: u32,
     /// Added to the cost of passing through the cell where the robot bumped, cells.
@@ -84,6 +96,9 @@ pub struct FrontierParams {
     pub budget_base: u32,
     /// See `budget_base`.
     pub budget_per_cell: u32,
+    /// Steps a never-visited target with sightings may take once the robot is next to
+    /// it (Chebyshev distance ≤ 1 cell) before it counts as failed.
+    pub near_budget: u32,
     /// Steps of the minimum straight run after an escape turn.
     pub commit_steps: u32,
     /// Longest turn in place toward the new heading after an escape, steps.
@@ -97,16 +112,20 @@ impl Default for FrontierParams {
             max_speed: 6.0,
             jitter: 0.4,
             cell_mm: 50.0,
+            explore_mm: 50.0,
             heading_gain: 3.0,
             max_heading_turn: 2.5,
             heading_off_reading: 700.0,
             min_forward: 2.0,
+            cruise: 4.0,
             front_clear_reading: 300.0,
             mark_reading: 150.0,
+            mark_behind_mm: 25.0,
             visit_weight: 0.25,
             marked_cost: 8.0,
             min_marks: 2,
             fail_penalty: 12,
+            give_up_penalty: 36,
             stuck_hardness: 8,
             bump_hardness: 2,
             diagonal_clear_reading: 800.0,
@@ -115,6 +134,7 @@ impl Default for FrontierParams {
             replan_steps: 5,
             budget_base: 20,
             budget_per_cell: 8,
+            near_budget: 15,
             commit_steps: 12,
             max_turn_steps: 12,
         }
@@ -144,9 +164,13 @@ pub struct FrontierExplorer {
     target_steps: u32,
     /// Steps since the last plan.
     since_plan: u32,
+    /// Steps spent next to a sighted target.
+    near_steps: u32,
     /// The heading the robot steers to, radians (odometric frame).
     heading: Option<f64>,
     mode: Mode,
+    /// The last command's mean wheel counts (> 0: forward).
+    last_forward: i32,
     /// Escapes started (bumps, stuck, budget).
     pub escapes: usize,
 }
@@ -159,15 +183,17 @@ impl FrontierExplorer {
             plan: None,
             target_steps: 0,
             since_plan: 0,
+            near_steps: 0,
             heading: None,
             mode: Mode::Go,
+            last_forward: 0,
             escapes: 0,
         }
     }
 
-    /// The current target cell and whether it is a frontier (unknown) cell.
-    pub fn target(&self) -> Option<(Cell, bool)> {
-        self.plan.as_ref().map(|p| (p.target, p.frontier))
+    /// The current target cell and its kind.
+    pub fn target(&self) -> Option<(Cell, TargetKind)> {
+        self.plan.as_ref().map(|p| (p.target, p.kind))
     }
 
     /// The heading the robot steers toward, radians in the odometric frame.
@@ -196,15 +222,15 @@ impl FrontierExplorer {
         let p = self.params;
         let memory = self
             .memory
-            .get_or_insert_with(|| VisitMemory::new(p.cell_mm, est.x, est.y));
-        memory.visit(est.x, est.y);
+            .get_or_insert_with(|| VisitMemory::new(p.cell_mm, p.min_marks, p.give_up_penalty, est.x, est.y));
+        memory.visit(est.x, est.y, p.explore_mm);
         for (i, &s) in reading.iter().enumerate() {
             if f64::from(s) >= p.mark_reading {
                 let d = reading_distance(i, f64::from(s));
                 let a = SENSOR_POSITION_DEG[i].to_radians();
                 let dir = SENSOR_DIRECTION_DEG[i].to_radians();
                 let (r, x0, y0) = (ROBOT_RADIUS_MM, a.cos(), a.sin());
-                for extra in [0.0, 0.5 * p.cell_mm] {
+                for extra in [0.0, p.mark_behind_mm] {
                     let q = est.to_world([
                         r * x0 + (d + extra) * dir.cos(),
                         r * y0 + (d + extra) * dir.sin(),
@@ -218,8 +244,15 @@ impl FrontierExplorer {
         self.since_plan += 1;
         let here = memory.cell_of(est.x, est.y);
         let reached = self.plan.as_ref().is_some_and(|pl| pl.target == here);
+        if let Some(pl) = &self.plan {
+            let near = (pl.target.0 - here.0).abs() <= 1 && (pl.target.1 - here.1).abs() <= 1;
+            if near && pl.kind == TargetKind::Marked {
+                self.near_steps += 1;
+            }
+        }
         let over_budget = self.plan.as_ref().is_some_and(|pl| {
             self.target_steps > p.budget_base + p.budget_per_cell * pl.path.len() as u32
+                || self.near_steps > p.near_budget
         });
         if over_budget {
             let t = self.plan.as_ref().expect("a plan").target;
@@ -248,6 +281,7 @@ impl FrontierExplorer {
         let err = self.heading.map_or(0.0, |h| wrap_angle(h - est.theta));
         let heading_turn = (p.heading_gain * err).clamp(-p.max_heading_turn, p.max_heading_turn);
         let fade = (1.0 - nearest / p.heading_off_reading).clamp(0.0, 1.0);
+        let floor = p.min_forward + (p.cruise - p.min_forward).max(0.0) * fade;
         match self.mode {
             Mode::Back(n) => {
                 self.mode = if n > 1 {
@@ -271,13 +305,13 @@ impl FrontierExplorer {
                 self.mode = if n > 1 { Mode::Commit(n - 1) } else { Mode::Go };
                 w += heading_turn;
                 if clear_ahead {
-                    v = v.max(p.min_forward);
+                    v = v.max(floor);
                 }
             }
             Mode::Go => {
                 w += heading_turn * fade;
                 if clear_ahead {
-                    v = v.max(p.min_forward);
+                    v = v.max(floor);
                 }
                 // Turning hard toward the heading: slow down, turn nearer the spot.
                 v *= 0.5 + 0.5 * err.cos().max(0.0);
@@ -287,7 +321,9 @@ impl FrontierExplorer {
         let l = v - w + n.sample(rng);
         let r = v + w + n.sample(rng);
         let c = |x: f64| (x.clamp(-p.max_speed, p.max_speed) * p.counts_per_unit).round() as i32;
-        (c(l), c(r))
+        let (cl, cr) = (c(l), c(r));
+        self.last_forward = cl + cr;
+        (cl, cr)
     }
 
     /// After a bump: the cell gets harder to pass, the target is penalised; back off
@@ -311,35 +347,55 @@ impl FrontierExplorer {
             m.harden(here, hardness);
             self.replan(here, true, rng);
         }
-        self.mode = Mode::Back(2);
+        // Back off, unless the robot was backing (into something behind it): then
+        // turn in place at once (a disc turning in place sweeps nothing new).
+        self.mode = if self.last_forward < 0 {
+            Mode::Turn(p.max_turn_steps)
+        } else {
+            Mode::Back(2)
+        };
+    }
+
+    fn weights(&self) -> PlanWeights {
+        PlanWeights {
+            visit: self.params.visit_weight,
+            marked: self.params.marked_cost,
+        }
     }
 
     fn replan<R: Rng + ?Sized>(&mut self, here: Cell, new_target: bool, rng: &mut R) {
         let p = self.params;
+        let weights = self.weights();
         let Some(memory) = self.memory.as_ref() else {
             return;
         };
         self.since_plan = 0;
-        // Keep the target while it is reachable: plan afresh only when asked or when
-        // the search finds it no longer (the path is recomputed from here).
-        let weights = PlanWeights {
-            visit: p.visit_weight,
-            marked: p.marked_cost,
-            min_marks: p.min_marks,
-        };
         let fresh = memory.plan(here, &weights, || rng.gen::<f64>() * p.cost_noise);
-        let kept = if new_target {
-            None
-        } else {
-            self.plan
-                .as_ref()
-                .and_then(|old| path_to(memory, here, old.target, old.frontier))
+        // Keep the target (with the path from here) while it is still reachable and of
+        // the same kind, unless a frontier cell has appeared and the target is none.
+        let kept = match (&self.plan, &fresh) {
+            (Some(old), Some(f)) if !new_target && old.target != here => {
+                let same_kind = memory.target_kind(old.target) == old.kind;
+                let outclassed = old.kind != TargetKind::Frontier && f.kind == TargetKind::Frontier;
+                if same_kind && !outclassed {
+                    memory.path_between(here, old.target).map(|path| Plan {
+                        target: old.target,
+                        path,
+                        cost: old.cost,
+                        kind: old.kind,
+                    })
+                } else {
+                    None
+                }
+            }
+            _ => None,
         };
         match kept {
             Some(pl) => self.plan = Some(pl),
             None => {
                 self.plan = fresh;
                 self.target_steps = 0;
+                self.near_steps = 0;
             }
         }
     }
@@ -351,23 +407,6 @@ impl FrontierExplorer {
         let (dx, dy) = (c[0] - est.x, c[1] - est.y);
         (dx.hypot(dy) > 1e-9).then(|| dy.atan2(dx))
     }
-}
-
-/// The current path from `here` to `target` (None when it is no longer reachable or
-/// a frontier target has been visited).
-fn path_to(memory: &VisitMemory, here: Cell, target: Cell, frontier: bool) -> Option<Plan> {
-    if frontier && memory.is_known_free(target) {
-        return None;
-    }
-    if here == target {
-        return None;
-    }
-    memory.path_between(here, target).map(|path| Plan {
-        target,
-        path,
-        cost: 0.0,
-        frontier,
-    })
 }
 
 /// A distance estimate from a reading, mm from the sensor (Table I's mean row,

@@ -1,7 +1,13 @@
 //! The explorer's memory of where it has been: a coarse grid in the frame the robot
-//! knows (its odometric pose estimate, periodically corrected), holding per cell the
-//! steps spent there, the obstacle sightings, and a penalty for failed attempts to get
-//! there. It grows as the robot goes; nothing in it comes from the true world.
+//! knows (its odometric pose estimate, periodically corrected). It grows as the robot
+//! goes; nothing in it comes from the true world.
+//!
+//! Per cell it holds the steps the robot's centre spent there (*visits*), whether the
+//! centre came within the explored radius of the cell's centre (*explored*), obstacle
+//! *sightings* (points where a reading put a surface), a *penalty* for failed attempts
+//! to get there, and a *hardness* (extra cost of passing through, where the robot got
+//! stuck). A cell is *passable* when visited, or explored with fewer than
+//! [`VisitMemory::min_marks`] sightings and never failed.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -9,23 +15,37 @@ use std::collections::BinaryHeap;
 /// A cell index `(column, row)`: column ⌊x/cell⌋, row ⌊y/cell⌋ of the odometric frame.
 pub type Cell = (i32, i32);
 
-/// The grid. Cells start unknown: no visits, no sightings.
+/// What the memory holds about one cell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct CellState {
+    /// Steps whose estimated position fell in the cell.
+    pub visits: u32,
+    /// Obstacle sightings in the cell.
+    pub marks: u32,
+    /// Added to the cell's cost as a target (failed attempts to reach it), cells.
+    pub penalty: u32,
+    /// Added to the cost of passing through the cell, cells.
+    pub hardness: u32,
+    /// The robot's centre came within the explored radius of the cell's centre.
+    pub explored: bool,
+}
+
+/// The grid. Cells start unknown.
 #[derive(Debug, Clone, PartialEq)]
 pub struct VisitMemory {
     /// Cell side, mm.
     pub cell_mm: f64,
+    /// Sightings that make a never-visited cell impassable (and a target of the
+    /// [`TargetKind::Marked`] kind).
+    pub min_marks: u32,
+    /// Penalty at which a never-visited cell is given up: impassable, and a
+    /// [`TargetKind::Marked`] target (below it, failed attempts only add cost).
+    pub give_up_penalty: u32,
     /// Lowest column and row held.
     origin: Cell,
     cols: usize,
     rows: usize,
-    /// Steps whose estimated position fell in the cell.
-    visits: Vec<u32>,
-    /// Obstacle sightings in the cell (a sensed surface point, or just behind one).
-    marks: Vec<u32>,
-    /// Added to the cell's cost as a target (failed attempts to reach it).
-    penalty: Vec<u32>,
-    /// Added to the cost of passing through the cell (the robot got stuck there).
-    hardness: Vec<u32>,
+    cells: Vec<CellState>,
 }
 
 /// Growth margin when a cell outside the grid is touched, cells.
@@ -34,12 +54,10 @@ const MARGIN: i32 = 8;
 /// Weights of [`VisitMemory::plan`]'s target costs, in cells of path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanWeights {
-    /// Per step spent in a visited cell.
+    /// Per step spent in a cell ([`TargetKind::Revisit`]).
     pub visit: f64,
-    /// For a frontier cell with obstacle sightings.
+    /// For a [`TargetKind::Marked`] cell.
     pub marked: f64,
-    /// Sightings that make a frontier cell "marked".
-    pub min_marks: u32,
 }
 
 /// What a planner found: the target cell, its cost and the path to it (start first).
@@ -49,26 +67,36 @@ pub struct Plan {
     pub target: Cell,
     /// Cells from the start's (inclusive) to the target (inclusive).
     pub path: Vec<Cell>,
-    /// Cost the choice minimised (path cost + visit and penalty terms + noise).
+    /// The target's cost (path cost + its kind's terms + noise).
     pub cost: f64,
-    /// Whether the target was never visited (a frontier cell).
-    pub frontier: bool,
+    /// What sort of target it is.
+    pub kind: TargetKind,
+}
+
+/// What sort of cell a target is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TargetKind {
+    /// Not explored, not sighted, not given up: somewhere new.
+    Frontier,
+    /// Never visited, and sighted as an obstacle or given up.
+    Marked,
+    /// Passable: been there or near.
+    Revisit,
 }
 
 impl VisitMemory {
     /// An empty memory of `cell_mm` cells around the cell holding `(x, y)` (mm).
-    pub fn new(cell_mm: f64, x: f64, y: f64) -> Self {
+    pub fn new(cell_mm: f64, min_marks: u32, give_up_penalty: u32, x: f64, y: f64) -> Self {
         let c = ((x / cell_mm).floor() as i32, (y / cell_mm).floor() as i32);
         let side = (2 * MARGIN + 1) as usize;
         VisitMemory {
             cell_mm,
+            min_marks,
+            give_up_penalty,
             origin: (c.0 - MARGIN, c.1 - MARGIN),
             cols: side,
             rows: side,
-            visits: vec![0; side * side],
-            marks: vec![0; side * side],
-            penalty: vec![0; side * side],
-            hardness: vec![0; side * side],
+            cells: vec![CellState::default(); side * side],
         }
     }
 
@@ -98,105 +126,105 @@ impl VisitMemory {
         }
     }
 
-    /// The index of `c`, growing the grid (with a margin) when it lies outside.
-    fn index_grow(&mut self, c: Cell) -> usize {
-        if let Some(i) = self.index(c) {
-            return i;
-        }
-        let c0 = self.origin.0.min(c.0 - MARGIN);
-        let r0 = self.origin.1.min(c.1 - MARGIN);
-        let c1 = (self.origin.0 + self.cols as i32 - 1).max(c.0 + MARGIN);
-        let r1 = (self.origin.1 + self.rows as i32 - 1).max(c.1 + MARGIN);
-        let (cols, rows) = ((c1 - c0 + 1) as usize, (r1 - r0 + 1) as usize);
-        let mut visits = vec![0; cols * rows];
-        let mut marks = vec![0; cols * rows];
-        let mut penalty = vec![0; cols * rows];
-        let mut hardness = vec![0; cols * rows];
-        for r in 0..self.rows {
-            for col in 0..self.cols {
-                let old = r * self.cols + col;
-                let nc = (self.origin.0 + col as i32 - c0) as usize;
-                let nr = (self.origin.1 + r as i32 - r0) as usize;
-                let new = nr * cols + nc;
-                visits[new] = self.visits[old];
-                marks[new] = self.marks[old];
-                penalty[new] = self.penalty[old];
-                hardness[new] = self.hardness[old];
+    /// The cell's state, growing the grid (with a margin) when it lies outside.
+    fn state_mut(&mut self, c: Cell) -> &mut CellState {
+        if self.index(c).is_none() {
+            let c0 = self.origin.0.min(c.0 - MARGIN);
+            let r0 = self.origin.1.min(c.1 - MARGIN);
+            let c1 = (self.origin.0 + self.cols as i32 - 1).max(c.0 + MARGIN);
+            let r1 = (self.origin.1 + self.rows as i32 - 1).max(c.1 + MARGIN);
+            let (cols, rows) = ((c1 - c0 + 1) as usize, (r1 - r0 + 1) as usize);
+            let mut cells = vec![CellState::default(); cols * rows];
+            for r in 0..self.rows {
+                for col in 0..self.cols {
+                    let nc = (self.origin.0 + col as i32 - c0) as usize;
+                    let nr = (self.origin.1 + r as i32 - r0) as usize;
+                    cells[nr * cols + nc] = self.cells[r * self.cols + col];
+                }
             }
+            self.origin = (c0, r0);
+            self.cols = cols;
+            self.rows = rows;
+            self.cells = cells;
         }
-        self.origin = (c0, r0);
-        self.cols = cols;
-        self.rows = rows;
-        self.visits = visits;
-        self.marks = marks;
-        self.penalty = penalty;
-        self.hardness = hardness;
-        self.index(c).expect("grown to hold the cell")
+        let i = self.index(c).expect("grown to hold the cell");
+        &mut self.cells[i]
     }
 
-    /// Counts one step spent at `(x, y)`, mm.
-    pub fn visit(&mut self, x: f64, y: f64) {
-        let i = self.index_grow(self.cell_of(x, y));
-        self.visits[i] = self.visits[i].saturating_add(1);
+    /// What the memory holds about a cell (all zero outside the grid).
+    pub fn state(&self, c: Cell) -> CellState {
+        self.index(c).map_or_else(CellState::default, |i| self.cells[i])
+    }
+
+    /// Counts one step spent at `(x, y)` and marks the cells whose centre lies within
+    /// `explore_mm` of it explored.
+    pub fn visit(&mut self, x: f64, y: f64, explore_mm: f64) {
+        let c = self.cell_of(x, y);
+        let s = self.state_mut(c);
+        s.visits = s.visits.saturating_add(1);
+        s.explored = true;
+        let reach = (explore_mm / self.cell_mm).ceil() as i32;
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let n = (c.0 + dc, c.1 + dr);
+                let m = self.centre(n);
+                if (m[0] - x).hypot(m[1] - y) <= explore_mm {
+                    self.state_mut(n).explored = true;
+                }
+            }
+        }
     }
 
     /// Records an obstacle sighting at `(x, y)`, mm.
     pub fn mark(&mut self, x: f64, y: f64) {
-        let i = self.index_grow(self.cell_of(x, y));
-        self.marks[i] = self.marks[i].saturating_add(1);
+        let s = self.state_mut(self.cell_of(x, y));
+        s.marks = s.marks.saturating_add(1);
     }
 
     /// Adds `amount` to a cell's cost as a target.
     pub fn penalize(&mut self, c: Cell, amount: u32) {
-        let i = self.index_grow(c);
-        self.penalty[i] = self.penalty[i].saturating_add(amount);
+        let s = self.state_mut(c);
+        s.penalty = s.penalty.saturating_add(amount);
     }
 
     /// Adds `amount` to the cost of passing through a cell.
     pub fn harden(&mut self, c: Cell, amount: u32) {
-        let i = self.index_grow(c);
-        self.hardness[i] = self.hardness[i].saturating_add(amount);
+        let s = self.state_mut(c);
+        s.hardness = s.hardness.saturating_add(amount);
     }
 
-    /// A cell's cost of passing through, on top of one per cell.
-    pub fn hardness(&self, c: Cell) -> u32 {
-        self.index(c).map_or(0, |i| self.hardness[i])
+    /// Can the search go through the cell: visited, or explored, sighted fewer than
+    /// `min_marks` times and not given up?
+    pub fn is_passable(&self, c: Cell) -> bool {
+        let s = self.state(c);
+        s.visits > 0
+            || (s.explored && s.marks < self.min_marks && s.penalty < self.give_up_penalty)
     }
 
-    /// Steps spent in a cell.
-    pub fn visits(&self, c: Cell) -> u32 {
-        self.index(c).map_or(0, |i| self.visits[i])
+    /// Which kind of target a cell is (see [`TargetKind`]).
+    pub fn target_kind(&self, c: Cell) -> TargetKind {
+        let s = self.state(c);
+        if self.is_passable(c) {
+            TargetKind::Revisit
+        } else if s.marks >= self.min_marks || s.penalty >= self.give_up_penalty {
+            TargetKind::Marked
+        } else {
+            TargetKind::Frontier
+        }
     }
 
-    /// Obstacle sightings in a cell.
-    pub fn marks(&self, c: Cell) -> u32 {
-        self.index(c).map_or(0, |i| self.marks[i])
-    }
-
-    /// A cell's target penalty.
-    pub fn penalty(&self, c: Cell) -> u32 {
-        self.index(c).map_or(0, |i| self.penalty[i])
-    }
-
-    /// Known free: the robot has been there.
-    pub fn is_known_free(&self, c: Cell) -> bool {
-        self.visits(c) > 0
-    }
-
-    /// Unknown: neither visited nor seen as an obstacle.
-    pub fn is_unknown(&self, c: Cell) -> bool {
-        self.visits(c) == 0 && self.marks(c) == 0
-    }
-
-    /// The cheapest target from `from` over the known-free cells (8-connected, no
-    /// corner cutting; entering a cell costs 1 plus its hardness): a known-free cell
-    /// costs its path cost plus `weights.visit`·visits; a cell never visited but
-    /// 4-adjacent to a known-free one (a frontier cell) its path cost, plus
-    /// `weights.marked` when it holds at least `weights.min_marks` obstacle sightings
-    /// (it may still be passable: a narrow gap's cells hold the gap's edges); all plus
-    /// their penalty and `noise()` (≥ 0, the caller's
-    /// randomness, drawn once per candidate in a fixed order). The start cell itself is
-    /// never chosen. `None` when there is nothing else to go to.
+    /// The target to go to from `from`. The search runs over passable cells
+    /// (8-connected, no corner cutting; entering a cell costs 1 plus its hardness) and
+    /// also reaches, without going through, the cells 4-adjacent to them. Every cell it
+    /// reaches but the start is a candidate, by kind:
+    /// - [`TargetKind::Frontier`]: path cost + penalty;
+    /// - [`TargetKind::Marked`] (it may still be passable: a narrow gap's cells hold the
+    ///   gap's edges): path cost + `weights.marked` + penalty;
+    /// - [`TargetKind::Revisit`]: path cost + `weights.visit`·visits + penalty.
+    ///
+    /// Any frontier cell beats every other kind (explore first); otherwise the cheapest
+    /// wins. `noise()` (≥ 0, the caller's randomness, drawn once per candidate in a fixed
+    /// order) is added to every cost. `None` when the search reaches nothing.
     pub fn plan(
         &self,
         from: Cell,
@@ -204,43 +232,49 @@ impl VisitMemory {
         mut noise: impl FnMut() -> f64,
     ) -> Option<Plan> {
         let search = self.search(from)?;
-        let mut best: Option<(f64, usize, bool)> = None;
+        let mut best: Option<(bool, f64, usize, TargetKind)> = None;
         for (i, &d) in search.dist.iter().enumerate() {
             if d == u32::MAX || i == search.start {
                 continue;
             }
             let c = search.cell(i);
-            let frontier = !self.is_known_free(c);
-            let mut cost = d as f64 + self.penalty(c) as f64 + noise();
-            if !frontier {
-                cost += weights.visit * self.visits(c) as f64;
-            } else if self.marks(c) >= weights.min_marks {
-                cost += weights.marked;
+            let s = self.state(c);
+            let kind = self.target_kind(c);
+            let mut cost = d as f64 + noise();
+            match kind {
+                TargetKind::Frontier => cost += s.penalty as f64,
+                TargetKind::Marked => cost += weights.marked + s.penalty as f64,
+                TargetKind::Revisit => cost += weights.visit * s.visits as f64 + s.penalty as f64,
             }
-            if best.is_none_or(|(b, _, _)| cost < b) {
-                best = Some((cost, i, frontier));
+            let explore = kind == TargetKind::Frontier;
+            let better = match best {
+                None => true,
+                Some((be, bc, _, _)) => (explore && !be) || (explore == be && cost < bc),
+            };
+            if better {
+                best = Some((explore, cost, i, kind));
             }
         }
-        let (cost, target, frontier) = best?;
+        let (_, cost, target, kind) = best?;
         Some(Plan {
             target: search.cell(target),
             path: search.path(target),
             cost,
-            frontier,
+            kind,
         })
     }
 
-    /// The cheapest path from `from` to `to` over known-free cells (`to` may be a
-    /// frontier cell), both ends included; `None` when there is none.
+    /// The cheapest path from `from` to `to` as [`VisitMemory::plan`] searches, both
+    /// ends included; `None` when the search does not reach `to`.
     pub fn path_between(&self, from: Cell, to: Cell) -> Option<Vec<Cell>> {
         let search = self.search(from)?;
         let j = search.index(to)?;
         (search.dist[j] != u32::MAX).then(|| search.path(j))
     }
 
-    /// Dijkstra's search from `from` over known-free cells; frontier cells are reached
-    /// but not expanded. Runs on the grid with a one-cell rim, so that frontier cells at
-    /// the edge have an index. Ties go by cell index: deterministic.
+    /// Dijkstra's search from `from` over passable cells; their 4-neighbours are
+    /// reached but not expanded. Runs on the grid with a one-cell rim, so that the
+    /// neighbours of edge cells have an index. Ties go by cell index: deterministic.
     fn search(&self, from: Cell) -> Option<Search> {
         let (w, h) = (self.cols + 2, self.rows + 2);
         let mut s = Search {
@@ -270,27 +304,29 @@ impl VisitMemory {
                 continue;
             }
             let c = s.cell(i);
+            // The start is expanded even when it is not passable (the robot is there).
+            if i != s.start && !self.is_passable(c) {
+                continue;
+            }
             for (k, &(dx, dy)) in STEPS.iter().enumerate() {
                 let n = (c.0 + dx, c.1 + dy);
                 let Some(j) = s.index(n) else { continue };
-                let nd = d.saturating_add(1 + self.hardness(n));
-                if nd >= s.dist[j] {
+                let passable = self.is_passable(n);
+                // Diagonals only between passable cells, and not across a corner.
+                if k >= 4
+                    && !(passable
+                        && self.is_passable((c.0 + dx, c.1))
+                        && self.is_passable((c.0, c.1 + dy)))
+                {
                     continue;
                 }
-                if self.is_known_free(n) {
-                    // Diagonals only when both orthogonal neighbours are free too.
-                    if k >= 4
-                        && !(self.is_known_free((c.0 + dx, c.1))
-                            && self.is_known_free((c.0, c.1 + dy)))
-                    {
-                        continue;
+                let nd = d.saturating_add(1 + self.state(n).hardness);
+                if nd < s.dist[j] {
+                    s.dist[j] = nd;
+                    s.parent[j] = i;
+                    if passable {
+                        queue.push(Reverse((nd, j)));
                     }
-                    s.dist[j] = nd;
-                    s.parent[j] = i;
-                    queue.push(Reverse((nd, j)));
-                } else if k < 4 {
-                    s.dist[j] = nd;
-                    s.parent[j] = i;
                 }
             }
         }
@@ -340,22 +376,36 @@ mod tests {
 
     #[test]
     fn grows_and_keeps_counts() {
-        let mut m = VisitMemory::new(50.0, 100.0, 100.0);
-        m.visit(100.0, 100.0);
-        m.visit(5000.0, -3000.0);
+        let mut m = VisitMemory::new(50.0, 2, 30, 100.0, 100.0);
+        m.visit(100.0, 100.0, 0.0);
+        m.visit(5000.0, -3000.0, 0.0);
         m.mark(-800.0, 20.0);
-        assert_eq!(m.visits((2, 2)), 1);
-        assert_eq!(m.visits((100, -60)), 1);
-        assert_eq!(m.marks((-16, 0)), 1);
-        assert!(m.is_unknown((50, 50)));
+        assert_eq!(m.state((2, 2)).visits, 1);
+        assert_eq!(m.state((100, -60)).visits, 1);
+        assert_eq!(m.state((-16, 0)).marks, 1);
+        assert_eq!(m.target_kind((50, 50)), TargetKind::Frontier);
+    }
+
+    #[test]
+    fn explores_around_the_centre() {
+        let mut m = VisitMemory::new(50.0, 2, 30, 25.0, 25.0);
+        m.visit(25.0, 25.0, 50.0);
+        assert!(m.state((1, 0)).explored && m.state((0, -1)).explored);
+        assert!(!m.state((1, 1)).explored, "the diagonal centre is 71 mm away");
+        assert!(m.is_passable((1, 0)));
+        m.mark(75.0, 25.0);
+        m.mark(75.0, 25.0);
+        assert!(!m.is_passable((1, 0)));
+        assert_eq!(m.target_kind((1, 0)), TargetKind::Marked);
     }
 
     #[test]
     fn plans_to_the_nearest_frontier_around_a_sighting() {
-        // A known corridor of cells (0..5, 0); (1, 1) seen as an obstacle.
-        let mut m = VisitMemory::new(50.0, 25.0, 25.0);
+        // A corridor of visited cells (0..5, 0), walls sighted above and below but at
+        // (4, 1), and to the left.
+        let mut m = VisitMemory::new(50.0, 1, 30, 25.0, 25.0);
         for c in 0..5 {
-            m.visit(c as f64 * 50.0 + 25.0, 25.0);
+            m.visit(c as f64 * 50.0 + 25.0, 25.0, 0.0);
         }
         for c in 0..5 {
             if c != 4 {
@@ -364,17 +414,21 @@ mod tests {
             m.mark(c as f64 * 50.0 + 25.0, -25.0);
         }
         m.mark(-25.0, 25.0);
-        // Heavily visited cells, sighted cells dear: only the frontier cells (4, 1) and
-        // (5, 0) remain cheap.
+        // Only (4, 1) and (5, 0) are frontier cells; either beats the nearer ones.
         let w = PlanWeights {
-            visit: 100.0,
-            marked: 100.0,
-            min_marks: 1,
+            visit: 0.0,
+            marked: 0.0,
         };
         let p = m.plan((0, 0), &w, || 0.0).unwrap();
-        assert!(p.frontier);
+        assert_eq!(p.kind, TargetKind::Frontier);
         assert!(p.target == (5, 0) || p.target == (4, 1), "{p:?}");
         assert_eq!(p.path.first(), Some(&(0, 0)));
         assert_eq!(p.path.len(), 6);
+        // Hardness routes around: no way around here, so the path is dearer but the
+        // same.
+        m.harden((2, 0), 10);
+        let q = m.plan((0, 0), &w, || 0.0).unwrap();
+        assert_eq!(q.path.len(), 6);
+        assert!(q.cost >= 15.0, "{q:?}");
     }
 }
