@@ -121,7 +121,7 @@ impl Default for FrontierParams {
             front_clear_reading: 300.0,
             mark_reading: 150.0,
             mark_behind_mm: 25.0,
-            visit_weight: 0.25,
+            visit_weight: 1.0,
             marked_cost: 8.0,
             min_marks: 2,
             fail_penalty: 12,

@@ -6,8 +6,8 @@
 //! centre came within the explored radius of the cell's centre (*explored*), obstacle
 //! *sightings* (points where a reading put a surface), a *penalty* for failed attempts
 //! to get there, and a *hardness* (extra cost of passing through, where the robot got
-//! stuck). A cell is *passable* when visited, or explored with fewer than
-//! [`VisitMemory::min_marks`] sightings and never failed.
+//! stuck). A cell is *sighted* with at least [`VisitMemory::min_marks`] sightings;
+//! *passable* when visited, or explored, not sighted and not given up.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
@@ -181,6 +181,11 @@ impl VisitMemory {
         s.marks = s.marks.saturating_add(1);
     }
 
+    /// Seen as an obstacle: at least `min_marks` sightings.
+    pub fn is_sighted(&self, c: Cell) -> bool {
+        self.state(c).marks >= self.min_marks
+    }
+
     /// Adds `amount` to a cell's cost as a target.
     pub fn penalize(&mut self, c: Cell, amount: u32) {
         let s = self.state_mut(c);
@@ -193,12 +198,11 @@ impl VisitMemory {
         s.hardness = s.hardness.saturating_add(amount);
     }
 
-    /// Can the search go through the cell: visited, or explored, sighted fewer than
-    /// `min_marks` times and not given up?
+    /// Can the search go through the cell: visited, or explored, not
+    /// [sighted](VisitMemory::is_sighted) and not given up?
     pub fn is_passable(&self, c: Cell) -> bool {
         let s = self.state(c);
-        s.visits > 0
-            || (s.explored && s.marks < self.min_marks && s.penalty < self.give_up_penalty)
+        s.visits > 0 || (s.explored && !self.is_sighted(c) && s.penalty < self.give_up_penalty)
     }
 
     /// Which kind of target a cell is (see [`TargetKind`]).
@@ -206,7 +210,7 @@ impl VisitMemory {
         let s = self.state(c);
         if self.is_passable(c) {
             TargetKind::Revisit
-        } else if s.marks >= self.min_marks || s.penalty >= self.give_up_penalty {
+        } else if self.is_sighted(c) || s.penalty >= self.give_up_penalty {
             TargetKind::Marked
         } else {
             TargetKind::Frontier
