@@ -169,8 +169,10 @@ pub struct FrontierExplorer {
     /// The heading the robot steers to, radians (odometric frame).
     heading: Option<f64>,
     mode: Mode,
-    /// The last command's mean wheel counts (> 0: forward).
+    /// The last command's summed wheel counts (> 0: forward).
     last_forward: i32,
+    /// The pose estimate of the last step.
+    last_est: Option<Pose>,
     /// Escapes started (bumps, stuck, budget).
     pub escapes: usize,
 }
@@ -187,6 +189,7 @@ impl FrontierExplorer {
             heading: None,
             mode: Mode::Go,
             last_forward: 0,
+            last_est: None,
             escapes: 0,
         }
     }
@@ -224,6 +227,7 @@ impl FrontierExplorer {
             .memory
             .get_or_insert_with(|| VisitMemory::new(p.cell_mm, p.min_marks, p.give_up_penalty, est.x, est.y));
         memory.visit(est.x, est.y, p.explore_mm);
+        self.last_est = Some(est);
         for (i, &s) in reading.iter().enumerate() {
             if f64::from(s) >= p.mark_reading {
                 let d = reading_distance(i, f64::from(s));
@@ -326,9 +330,17 @@ impl FrontierExplorer {
         (cl, cr)
     }
 
-    /// After a bump: the cell gets harder to pass, the target is penalised; back off
-    /// and go somewhere new.
+    /// After a bump: the contact point (the body's edge ahead, or behind when backing)
+    /// is sighted as an obstacle (small or dark obstacles may read little), the cell
+    /// gets harder to pass and the target is penalised; back off and go somewhere new.
     pub fn bumped<R: Rng + ?Sized>(&mut self, rng: &mut R) {
+        if let (Some(m), Some(est)) = (self.memory.as_mut(), self.last_est) {
+            let ahead = if self.last_forward < 0 { -1.0 } else { 1.0 };
+            let q = est.to_world([ahead * (ROBOT_RADIUS_MM + 5.0), 0.0]);
+            for _ in 0..m.min_marks {
+                m.mark(q[0], q[1]);
+            }
+        }
         self.escape(self.params.bump_hardness, rng);
     }
 
@@ -341,9 +353,11 @@ impl FrontierExplorer {
     fn escape<R: Rng + ?Sized>(&mut self, hardness: u32, rng: &mut R) {
         let p = self.params;
         self.escapes += 1;
-        if let (Some(m), Some(pl)) = (self.memory.as_mut(), self.plan.as_ref()) {
-            let here = pl.path[0];
-            m.penalize(pl.target, p.fail_penalty);
+        if let (Some(m), Some(est)) = (self.memory.as_mut(), self.last_est) {
+            let here = m.cell_of(est.x, est.y);
+            if let Some(pl) = &self.plan {
+                m.penalize(pl.target, p.fail_penalty);
+            }
             m.harden(here, hardness);
             self.replan(here, true, rng);
         }
