@@ -1,7 +1,9 @@
 //! Exploration coverage and trapping over worlds and seeds: the table in the README.
 //!
 //! `cargo run --release --example explorer_table -- [--stops N] [--seeds A..B]
-//! [--explorer frontier|braitenberg] WORLD.toml…` (a world may be `builtin:NAME`).
+//! [--explorer frontier|braitenberg] [--odometry nominal|umbmark|nominal+periodic|umbmark+periodic]
+//! [--set NAME=VALUE]… WORLD.toml…` (a world may be `builtin:NAME`; `--set` changes a
+//! frontier-explorer parameter).
 
 use std::path::Path;
 
@@ -14,6 +16,7 @@ fn main() -> gridfuse::Result<()> {
     let mut stops = 1000usize;
     let mut seeds = 1..=5u64;
     let mut explorer = ExplorerKind::default();
+    let mut odometry = "umbmark+periodic".to_string();
     let mut worlds = Vec::new();
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
@@ -23,6 +26,11 @@ fn main() -> gridfuse::Result<()> {
                 let v = args.next().expect("--seeds A..B");
                 let (a, b) = v.split_once("..").expect("--seeds A..B");
                 seeds = a.parse().expect("seed")..=b.parse().expect("seed");
+            }
+            "--odometry" => {
+                odometry = args
+                    .next()
+                    .expect("--odometry nominal|umbmark|umbmark+periodic|nominal+periodic")
             }
             "--explorer" => {
                 explorer = match args.next().as_deref() {
@@ -79,13 +87,18 @@ fn main() -> gridfuse::Result<()> {
         let space = ReachableSpace::of_world(&world);
         let (mut cov, mut share, mut barely, mut bumps) = (Vec::new(), Vec::new(), 0, 0);
         for seed in seeds.clone() {
-            let cfg = SimConfig {
+            let mut cfg = SimConfig {
                 stops,
                 seed,
                 explorer,
                 ..SimConfig::default()
+            };
+            if odometry.starts_with("umbmark") {
+                cfg = cfg.with_umbmark()?;
             }
-            .with_umbmark()?;
+            if !odometry.ends_with("+periodic") {
+                cfg.recalibration = None;
+            }
             let (log, s) = simulate(&world, &ir, &cfg);
             let poses: Vec<_> = log.stops.iter().filter_map(|s| s.true_pose).collect();
             let r = explore_report_in(&space, world.start, &poses);
@@ -94,22 +107,46 @@ fn main() -> gridfuse::Result<()> {
                 .zip([1, 1, 3])
                 .map(|(&d, m)| {
                     let n = poses.len() * m / d;
-                    format!("{:.2}", explore_report_in(&space, world.start, &poses[..n]).coverage)
+                    format!(
+                        "{:.2}",
+                        explore_report_in(&space, world.start, &poses[..n]).coverage
+                    )
                 })
                 .collect();
             let mut bins = [0usize; 4];
             for p in &poses {
-                let mut c = p.x.min(p.y).min(world.size_mm[0] - p.x).min(world.size_mm[1] - p.y);
+                let mut c =
+                    p.x.min(p.y)
+                        .min(world.size_mm[0] - p.x)
+                        .min(world.size_mm[1] - p.y);
                 for sh in &world.shapes {
                     c = c.min(sh.kind.signed_distance([p.x, p.y]));
                 }
                 let c = c - 29.0;
-                bins[if c < 10.0 { 0 } else if c < 30.0 { 1 } else if c < 60.0 { 2 } else { 3 }] += 1;
+                bins[if c < 10.0 {
+                    0
+                } else if c < 30.0 {
+                    1
+                } else if c < 60.0 {
+                    2
+                } else {
+                    3
+                }] += 1;
             }
             println!(
                 "| {} | {seed} | {:.3} | {:.3} {:?} | {} | {} | {} | {} | {}/{}/{}/{} |",
-                world.name, r.coverage, r.max_cell_share, r.max_cell, r.barely_moved, s.bumps,
-                s.escapes, partial.join("/"), bins[0], bins[1], bins[2], bins[3]
+                world.name,
+                r.coverage,
+                r.max_cell_share,
+                r.max_cell,
+                r.barely_moved,
+                s.bumps,
+                s.escapes,
+                partial.join("/"),
+                bins[0],
+                bins[1],
+                bins[2],
+                bins[3]
             );
             cov.push(r.coverage);
             share.push(r.max_cell_share);

@@ -2,10 +2,16 @@
 
 use std::path::Path;
 
+use gridfuse::eval::coverage::explore_report;
 use gridfuse::odometry::{Calibration, RecalibrationPolicy};
-use gridfuse::robot::simulator::{coverage, simulate, SimConfig};
-use gridfuse::robot::IrModel;
+use gridfuse::robot::simulator::{replay_odometry, simulate, ExplorerKind, SimConfig};
+use gridfuse::robot::{IrModel, Pose};
+use gridfuse::runlog::RunLog;
 use gridfuse::world::World;
+
+fn true_poses(log: &RunLog) -> Vec<Pose> {
+    log.stops.iter().map(|s| s.true_pose.unwrap()).collect()
+}
 
 fn four_boxes() -> World {
     World::load(Path::new(concat!(
@@ -37,9 +43,11 @@ fn thousand_stops_stay_clear_and_cover_the_arena() {
             "body overlaps an obstacle at {p:?}"
         );
     }
-    let (visited, free) = coverage(&world, &summary.path, 50.0);
-    let share = visited as f64 / free as f64;
-    assert!(share >= 0.70, "coverage {share:.3} ({visited} of {free})");
+    // Exploration coverage (eval::coverage: reachable 5 mm cells within R of a stop).
+    // The frontier explorer sees all of it; the old Braitenberg wanderer 1.000 too here.
+    let r = explore_report(&world, &true_poses(&log));
+    assert!(r.coverage >= 0.95, "{r:?}");
+    assert!(r.max_cell_share <= 0.05, "{r:?}");
 }
 
 #[test]
@@ -83,42 +91,60 @@ fn same_seed_same_bytes_different_seed_differs() {
 fn pose_error_falls_with_umbmark_and_periodic_correction() {
     let world = four_boxes();
     let ir = IrModel::default();
-    let base = SimConfig {
+    let periodic_policy = Some(RecalibrationPolicy::with_threshold_mm(500.0));
+    let cfg = SimConfig {
         seed: 9,
+        recalibration: periodic_policy,
+        ..SimConfig::default()
+    }
+    .with_umbmark()
+    .unwrap();
+    let (_, run) = simulate(&world, &ir, &cfg);
+    // The frontier explorer steers by its odometric estimate, so each odometry gives
+    // its own path; the variants are compared on the run's one true path by replaying
+    // its encoder counts. Replaying the run's own configuration gives its own figures.
+    let replay = |calibration: Calibration, recalibration: Option<RecalibrationPolicy>| {
+        replay_odometry(world.start, &run, calibration, recalibration, cfg.seed)
+    };
+    let own = replay(cfg.calibration, periodic_policy);
+    assert_eq!(own, (run.mean_pose_error_mm, run.mean_heading_error_deg));
+    let nominal = replay(Calibration::nominal(), None);
+    let corrected = replay(cfg.calibration, None);
+    let periodic = own;
+    assert!(nominal.0 > corrected.0, "{nominal:?} vs {corrected:?}");
+    assert!(corrected.0 > periodic.0, "{corrected:?} vs {periodic:?}");
+    assert!(nominal.1 > corrected.1, "{nominal:?} vs {corrected:?}");
+    assert!(corrected.1 > periodic.1, "{corrected:?} vs {periodic:?}");
+}
+
+#[test]
+fn the_frontier_explorer_steers_by_its_estimate_the_wanderer_does_not() {
+    let world = four_boxes();
+    let ir = IrModel::default();
+    let base = SimConfig {
+        stops: 200,
+        seed: 2,
         ..SimConfig::default()
     };
-    let cal = base.clone().with_umbmark().unwrap().calibration;
-    let run = |calibration: Calibration, recalibration: Option<RecalibrationPolicy>| {
+    let run = |explorer: ExplorerKind, calibration: Calibration| {
         simulate(
             &world,
             &ir,
             &SimConfig {
+                explorer,
                 calibration,
-                recalibration,
+                recalibration: None,
                 ..base.clone()
             },
         )
         .1
+        .path
     };
-    let nominal = run(Calibration::nominal(), None);
-    let corrected = run(cal, None);
-    let periodic = run(cal, Some(RecalibrationPolicy::with_threshold_mm(500.0)));
-    // The odometry does not steer: all three share one true path.
-    assert_eq!(nominal.path, periodic.path);
-    assert!(
-        nominal.mean_pose_error_mm > corrected.mean_pose_error_mm,
-        "{} vs {}",
-        nominal.mean_pose_error_mm,
-        corrected.mean_pose_error_mm
-    );
-    assert!(
-        corrected.mean_pose_error_mm > periodic.mean_pose_error_mm,
-        "{} vs {}",
-        corrected.mean_pose_error_mm,
-        periodic.mean_pose_error_mm
-    );
-    assert!(nominal.mean_heading_error_deg > corrected.mean_heading_error_deg);
-    assert!(corrected.mean_heading_error_deg > periodic.mean_heading_error_deg);
+    let cal = base.clone().with_umbmark().unwrap().calibration;
+    let frontier = ExplorerKind::default();
+    assert_ne!(run(frontier, Calibration::nominal()), run(frontier, cal));
+    let wanderer = ExplorerKind::Braitenberg;
+    assert_eq!(run(wanderer, Calibration::nominal()), run(wanderer, cal));
 }
 
 #[test]
@@ -207,7 +233,9 @@ fn a_step_into_a_wall_is_cut_short_and_never_overlaps() {
 }
 
 /// A long arena with a cylinder 100 mm below the top wall: without stuck detection the
-/// robot sat between them for 958 of 1000 stops (Braitenberg's two sides cancel).
+/// Braitenberg wanderer sat between them for 958 of 1000 stops (its two sides cancel).
+/// Both explorers get out (the default frontier explorer: at most 2 % of the stops in
+/// one 50 mm cell here, the wanderer up to 15 %: tests/explorer_coverage.rs).
 #[test]
 fn the_explorer_escapes_braitenberg_traps() {
     let text = r#"
@@ -230,26 +258,29 @@ center = [300.0, 350.0]
 radius_mm = 40.0
 "#;
     let world = World::parse(text, Path::new("trap.toml")).unwrap();
-    let (log, summary) = simulate(
-        &world,
-        &IrModel::default(),
-        &SimConfig {
-            seed: 1,
-            ..SimConfig::default()
-        },
-    );
-    let mut counts = std::collections::HashMap::new();
-    for s in &log.stops {
-        let t = s.true_pose.unwrap();
-        *counts
-            .entry(((t.x / 100.0) as i32, (t.y / 100.0) as i32))
-            .or_insert(0usize) += 1;
+    for explorer in [ExplorerKind::default(), ExplorerKind::Braitenberg] {
+        let (log, _) = simulate(
+            &world,
+            &IrModel::default(),
+            &SimConfig {
+                seed: 1,
+                explorer,
+                ..SimConfig::default()
+            },
+        );
+        let mut counts = std::collections::HashMap::new();
+        for s in &log.stops {
+            let t = s.true_pose.unwrap();
+            *counts
+                .entry(((t.x / 100.0) as i32, (t.y / 100.0) as i32))
+                .or_insert(0usize) += 1;
+        }
+        let worst = counts.values().copied().max().unwrap();
+        assert!(
+            worst < 250,
+            "{explorer:?}: {worst} of 1000 stops in one 100 mm cell"
+        );
+        let r = explore_report(&world, &true_poses(&log));
+        assert!(r.coverage > 0.9, "{explorer:?}: {r:?}");
     }
-    let worst = counts.values().copied().max().unwrap();
-    assert!(worst < 250, "{worst} of 1000 stops in one 100 mm cell");
-    let (visited, free) = coverage(&world, &summary.path, 50.0);
-    assert!(
-        visited as f64 > 0.5 * free as f64,
-        "coverage {visited} of {free}"
-    );
 }

@@ -93,8 +93,7 @@ impl ReachableSpace {
                 let y = centre(r);
                 for c in c0..=c1 {
                     let i = r * cols + c;
-                    if blocked[i] == 0 && s.kind.signed_distance([centre(c), y]) < clearance_mm
-                    {
+                    if blocked[i] == 0 && s.kind.signed_distance([centre(c), y]) < clearance_mm {
                         blocked[i] = 1;
                     }
                 }

@@ -134,7 +134,7 @@ impl Default for FrontierParams {
             replan_steps: 5,
             budget_base: 20,
             budget_per_cell: 8,
-            near_budget: 15,
+            near_budget: 20,
             commit_steps: 12,
             max_turn_steps: 12,
         }
@@ -223,9 +223,9 @@ impl FrontierExplorer {
         rng: &mut R,
     ) -> (i32, i32) {
         let p = self.params;
-        let memory = self
-            .memory
-            .get_or_insert_with(|| VisitMemory::new(p.cell_mm, p.min_marks, p.give_up_penalty, est.x, est.y));
+        let memory = self.memory.get_or_insert_with(|| {
+            VisitMemory::new(p.cell_mm, p.min_marks, p.give_up_penalty, est.x, est.y)
+        });
         memory.visit(est.x, est.y, p.explore_mm);
         self.last_est = Some(est);
         for (i, &s) in reading.iter().enumerate() {

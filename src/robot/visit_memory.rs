@@ -153,7 +153,8 @@ impl VisitMemory {
 
     /// What the memory holds about a cell (all zero outside the grid).
     pub fn state(&self, c: Cell) -> CellState {
-        self.index(c).map_or_else(CellState::default, |i| self.cells[i])
+        self.index(c)
+            .map_or_else(CellState::default, |i| self.cells[i])
     }
 
     /// Counts one step spent at `(x, y)` and marks the cells whose centre lies within
@@ -395,7 +396,10 @@ mod tests {
         let mut m = VisitMemory::new(50.0, 2, 30, 25.0, 25.0);
         m.visit(25.0, 25.0, 50.0);
         assert!(m.state((1, 0)).explored && m.state((0, -1)).explored);
-        assert!(!m.state((1, 1)).explored, "the diagonal centre is 71 mm away");
+        assert!(
+            !m.state((1, 1)).explored,
+            "the diagonal centre is 71 mm away"
+        );
         assert!(m.is_passable((1, 0)));
         m.mark(75.0, 25.0);
         m.mark(75.0, 25.0);
