@@ -15,7 +15,8 @@ use gridfuse::world::World;
 fn main() -> gridfuse::Result<()> {
     let mut stops = 1000usize;
     let mut seeds = 1..=5u64;
-    let mut explorer = ExplorerKind::default();
+    let mut explorer = ExplorerKind::Frontier;
+    let mut frontier = gridfuse::robot::frontier::FrontierParams::default();
     let mut odometry = "umbmark+periodic".to_string();
     let mut worlds = Vec::new();
     let mut args = std::env::args().skip(1);
@@ -34,7 +35,7 @@ fn main() -> gridfuse::Result<()> {
             }
             "--explorer" => {
                 explorer = match args.next().as_deref() {
-                    Some("frontier") => ExplorerKind::default(),
+                    Some("frontier") => ExplorerKind::Frontier,
                     Some("braitenberg") => ExplorerKind::Braitenberg,
                     other => panic!("--explorer frontier|braitenberg, got {other:?}"),
                 }
@@ -43,14 +44,13 @@ fn main() -> gridfuse::Result<()> {
                 let kv = args.next().expect("--set NAME=VALUE");
                 let (k, v) = kv.split_once('=').expect("--set NAME=VALUE");
                 let v: f64 = v.parse().expect("a number");
-                let ExplorerKind::Frontier(p) = &mut explorer else {
-                    panic!("--set applies to the frontier explorer")
-                };
+                let p = &mut frontier;
                 match k {
                     "cell_mm" => p.cell_mm = v,
                     "explore_mm" => p.explore_mm = v,
                     "heading_gain" => p.heading_gain = v,
                     "max_heading_turn" => p.max_heading_turn = v,
+                    "revisit_heading_turn" => p.revisit_heading_turn = v,
                     "heading_off_reading" => p.heading_off_reading = v,
                     "min_forward" => p.min_forward = v,
                     "cruise" => p.cruise = v,
@@ -59,10 +59,10 @@ fn main() -> gridfuse::Result<()> {
                     "mark_reading" => p.mark_reading = v,
                     "mark_behind_mm" => p.mark_behind_mm = v,
                     "visit_weight" => p.visit_weight = v,
-                    "marked_cost" => p.marked_cost = v,
                     "min_marks" => p.min_marks = v as u32,
                     "fail_penalty" => p.fail_penalty = v as u32,
                     "give_up_penalty" => p.give_up_penalty = v as u32,
+                    "probe_fail_penalty" => p.probe_fail_penalty = v as u32,
                     "stuck_hardness" => p.stuck_hardness = v as u32,
                     "bump_hardness" => p.bump_hardness = v as u32,
                     "cost_noise" => p.cost_noise = v,
@@ -71,6 +71,10 @@ fn main() -> gridfuse::Result<()> {
                     "budget_base" => p.budget_base = v as u32,
                     "budget_per_cell" => p.budget_per_cell = v as u32,
                     "commit_steps" => p.commit_steps = v as u32,
+                    "fade_steps" => p.fade_steps = v as u64,
+                    "repeat_escape_steps" => p.repeat_escape_steps = v as u64,
+                    "oscillation_flips" => p.oscillation_flips = v as usize,
+                    "oscillation_damping" => p.oscillation_damping = v,
                     "near_budget" => p.near_budget = v as u32,
                     "jitter" => p.jitter = v,
                     _ => panic!("unknown parameter {k}"),
@@ -91,6 +95,7 @@ fn main() -> gridfuse::Result<()> {
                 stops,
                 seed,
                 explorer,
+                frontier,
                 ..SimConfig::default()
             };
             if odometry.starts_with("umbmark") {

@@ -172,7 +172,7 @@ fn the_frontier_explorer_covers_hard_worlds_without_traps() {
         let world = fixture(name);
         let space = ReachableSpace::of_world(&world);
         for &seed in seeds {
-            let (poses, bumps) = run(&world, seed, ExplorerKind::default());
+            let (poses, bumps) = run(&world, seed, ExplorerKind::Frontier);
             let r = explore_report_in(&space, world.start, &poses);
             assert!(r.coverage >= 0.95, "{name} seed {seed}: {r:?}");
             assert!(r.max_cell_share <= 0.05, "{name} seed {seed}: {r:?}");
@@ -180,7 +180,7 @@ fn the_frontier_explorer_covers_hard_worlds_without_traps() {
         }
     }
     let four_boxes = World::builtin("four_boxes").unwrap();
-    let (poses, bumps) = run(&four_boxes, 1, ExplorerKind::default());
+    let (poses, bumps) = run(&four_boxes, 1, ExplorerKind::Frontier);
     let r = explore_report(&four_boxes, &poses);
     assert!(
         r.coverage >= 0.99 && r.max_cell_share <= 0.03 && bumps <= 3,

@@ -141,7 +141,7 @@ fn the_frontier_explorer_steers_by_its_estimate_the_wanderer_does_not() {
         .path
     };
     let cal = base.clone().with_umbmark().unwrap().calibration;
-    let frontier = ExplorerKind::default();
+    let frontier = ExplorerKind::Frontier;
     assert_ne!(run(frontier, Calibration::nominal()), run(frontier, cal));
     let wanderer = ExplorerKind::Braitenberg;
     assert_eq!(run(wanderer, Calibration::nominal()), run(wanderer, cal));
@@ -258,7 +258,7 @@ center = [300.0, 350.0]
 radius_mm = 40.0
 "#;
     let world = World::parse(text, Path::new("trap.toml")).unwrap();
-    for explorer in [ExplorerKind::default(), ExplorerKind::Braitenberg] {
+    for explorer in [ExplorerKind::Frontier, ExplorerKind::Braitenberg] {
         let (log, _) = simulate(
             &world,
             &IrModel::default(),

@@ -125,7 +125,7 @@ impl RunArgs {
             recalibration: (self.recalibrate_mm > 0.0)
                 .then(|| RecalibrationPolicy::with_threshold_mm(self.recalibrate_mm)),
             explorer: match self.explorer {
-                ExplorerChoice::Frontier => ExplorerKind::default(),
+                ExplorerChoice::Frontier => ExplorerKind::Frontier,
                 ExplorerChoice::Braitenberg => ExplorerKind::Braitenberg,
             },
             ..SimConfig::default()

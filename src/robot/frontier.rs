@@ -54,6 +54,9 @@ pub struct FrontierParams {
     pub heading_gain: f64,
     /// Largest turn the heading adds, units.
     pub max_heading_turn: f64,
+    /// Largest turn the heading adds while the target is a revisit (the world is
+    /// explored): gentle, so that Braitenberg shapes the path as in the paper, units.
+    pub revisit_heading_turn: f64,
     /// The largest reading at which the heading term is fully off (it fades in
     /// linearly below), 0..1023.
     pub heading_off_reading: f64,
@@ -72,14 +75,15 @@ pub struct FrontierParams {
     pub mark_behind_mm: f64,
     /// Target cost per step spent in a visited cell, cells of path.
     pub visit_weight: f64,
-    /// Target cost of a never-visited cell with obstacle sightings, cells of path.
-    pub marked_cost: f64,
     /// Sightings that make a cell "marked".
     pub min_marks: u32,
     /// Penalty added to a target's cell when an attempt on it fails, cells of path.
     pub fail_penalty: u32,
     /// Penalty at which a never-visited cell is given up (see [`VisitMemory`]).
     pub give_up_penalty: u32,
+    /// Penalty added to a sighted cell when a probe of it fails (`give_up_penalty`:
+    /// one try).
+    pub probe_fail_penalty: u32,
     /// Added to the cost of passing through the cell where the robot got stuck, cells.
     pub stuck_hardness: u32,
     /// Added to the cost of passing through the cell where the robot bumped, cells.
@@ -99,6 +103,23 @@ pub struct FrontierParams {
     /// Steps a never-visited target with sightings may take once the robot is next to
     /// it (Chebyshev distance ≤ 1 cell) before it counts as failed.
     pub near_budget: u32,
+    /// Oscillation: at least `oscillation_flips` sign changes of the turn over the last
+    /// `oscillation_window` steps (Braitenberg's two sides answering each other, e.g. in
+    /// a gap) start a straight run of `commit_steps` with Braitenberg's turn times
+    /// `oscillation_damping`.
+    pub oscillation_window: usize,
+    /// See `oscillation_window`.
+    pub oscillation_flips: usize,
+    /// A turn counts toward an oscillation when its wheel difference |r − l| is at
+    /// least this, units.
+    pub oscillation_turn: f64,
+    /// See `oscillation_window`.
+    pub oscillation_damping: f64,
+    /// Every this many steps the memory's sightings, penalties and hardness halve
+    /// ([`VisitMemory::fade`]); 0 = never.
+    pub fade_steps: u64,
+    /// An escape within this many steps of the previous one is a random one.
+    pub repeat_escape_steps: u64,
     /// Steps of the minimum straight run after an escape turn.
     pub commit_steps: u32,
     /// Longest turn in place toward the new heading after an escape, steps.
@@ -115,6 +136,7 @@ impl Default for FrontierParams {
             explore_mm: 50.0,
             heading_gain: 3.0,
             max_heading_turn: 2.5,
+            revisit_heading_turn: 0.5,
             heading_off_reading: 700.0,
             min_forward: 2.0,
             cruise: 4.0,
@@ -122,10 +144,10 @@ impl Default for FrontierParams {
             mark_reading: 150.0,
             mark_behind_mm: 25.0,
             visit_weight: 1.0,
-            marked_cost: 8.0,
             min_marks: 2,
             fail_penalty: 12,
             give_up_penalty: 36,
+            probe_fail_penalty: 36,
             stuck_hardness: 8,
             bump_hardness: 2,
             diagonal_clear_reading: 800.0,
@@ -135,8 +157,25 @@ impl Default for FrontierParams {
             budget_base: 20,
             budget_per_cell: 8,
             near_budget: 20,
+            oscillation_window: 8,
+            oscillation_flips: 6,
+            oscillation_turn: 5.0,
+            oscillation_damping: 0.25,
+            repeat_escape_steps: 30,
+            fade_steps: 2000,
             commit_steps: 12,
             max_turn_steps: 12,
+        }
+    }
+}
+
+impl FrontierParams {
+    /// The penalty of a failed attempt on a target: `probe_fail_penalty` for a probe of
+    /// a sighted cell, else `fail_penalty`.
+    pub fn penalty_for(&self, kind: TargetKind) -> u32 {
+        match kind {
+            TargetKind::Marked => self.probe_fail_penalty,
+            _ => self.fail_penalty,
         }
     }
 }
@@ -152,6 +191,12 @@ enum Mode {
     Turn(u32),
     /// Holding the heading (stronger, never faded), this many steps left.
     Commit(u32),
+    /// Going straight through after an oscillation (Braitenberg's turn damped), this
+    /// many steps left.
+    Straight(u32),
+    /// Spinning in place, this many steps left, in this direction (+1 = left): the
+    /// random escape after escapes in quick succession.
+    Spin(u32, f64),
 }
 
 /// The frontier explorer's state between steps.
@@ -173,6 +218,16 @@ pub struct FrontierExplorer {
     last_forward: i32,
     /// The pose estimate of the last step.
     last_est: Option<Pose>,
+    /// Signs of the last steps' turns (r − l), newest last.
+    turns: std::collections::VecDeque<i8>,
+    /// Oscillations detected.
+    pub oscillations: usize,
+    /// Steps taken.
+    steps: u64,
+    /// The step of the last escape.
+    last_escape: Option<u64>,
+    /// The random spin to run after backing off, if the escape is a random one.
+    spin_next: Option<(u32, f64)>,
     /// Escapes started (bumps, stuck, budget).
     pub escapes: usize,
 }
@@ -190,6 +245,11 @@ impl FrontierExplorer {
             mode: Mode::Go,
             last_forward: 0,
             last_est: None,
+            turns: std::collections::VecDeque::new(),
+            oscillations: 0,
+            steps: 0,
+            last_escape: None,
+            spin_next: None,
             escapes: 0,
         }
     }
@@ -244,6 +304,10 @@ impl FrontierExplorer {
             }
         }
 
+        self.steps += 1;
+        if p.fade_steps > 0 && self.steps % p.fade_steps == 0 {
+            memory.fade();
+        }
         self.target_steps += 1;
         self.since_plan += 1;
         let here = memory.cell_of(est.x, est.y);
@@ -260,7 +324,8 @@ impl FrontierExplorer {
         });
         if over_budget {
             let t = self.plan.as_ref().expect("a plan").target;
-            memory.penalize(t, p.fail_penalty);
+            let kind = self.plan.as_ref().expect("a plan").kind;
+            memory.penalize(t, p.penalty_for(kind));
             self.escapes += 1;
         }
         if self.plan.is_none() || reached || over_budget || self.since_plan >= p.replan_steps {
@@ -283,18 +348,38 @@ impl FrontierExplorer {
         let clear_ahead = ahead < p.front_clear_reading && diagonal < p.diagonal_clear_reading;
         let nearest = reading[0..6].iter().copied().max().unwrap_or(0) as f64;
         let err = self.heading.map_or(0.0, |h| wrap_angle(h - est.theta));
-        let heading_turn = (p.heading_gain * err).clamp(-p.max_heading_turn, p.max_heading_turn);
+        let revisit = self
+            .plan
+            .as_ref()
+            .is_some_and(|pl| pl.kind == TargetKind::Revisit);
+        let max_turn = if revisit {
+            p.revisit_heading_turn
+        } else {
+            p.max_heading_turn
+        };
+        let heading_turn = (p.heading_gain * err).clamp(-max_turn, max_turn);
         let fade = (1.0 - nearest / p.heading_off_reading).clamp(0.0, 1.0);
         let floor = p.min_forward + (p.cruise - p.min_forward).max(0.0) * fade;
         match self.mode {
             Mode::Back(n) => {
                 self.mode = if n > 1 {
                     Mode::Back(n - 1)
+                } else if let Some((k, dir)) = self.spin_next.take() {
+                    Mode::Spin(k, dir)
                 } else {
                     Mode::Turn(p.max_turn_steps)
                 };
                 v = -2.0;
                 w = 0.0;
+            }
+            Mode::Spin(n, dir) => {
+                self.mode = if n > 1 {
+                    Mode::Spin(n - 1, dir)
+                } else {
+                    Mode::Go
+                };
+                v = 0.0;
+                w = 3.0 * dir;
             }
             Mode::Turn(n) => {
                 if err.abs() < 0.25 || n <= 1 {
@@ -312,6 +397,22 @@ impl FrontierExplorer {
                     v = v.max(floor);
                 }
             }
+            Mode::Straight(n) => {
+                self.mode = if n > 1 {
+                    Mode::Straight(n - 1)
+                } else {
+                    Mode::Go
+                };
+                w = w * p.oscillation_damping + heading_turn;
+                if ahead < p.front_clear_reading {
+                    v = v.max(p.min_forward);
+                }
+                // Keep the forward part when a wheel would saturate.
+                w = w.clamp(
+                    -(p.max_speed - v.abs()).max(0.0),
+                    (p.max_speed - v.abs()).max(0.0),
+                );
+            }
             Mode::Go => {
                 w += heading_turn * fade;
                 if clear_ahead {
@@ -327,6 +428,24 @@ impl FrontierExplorer {
         let c = |x: f64| (x.clamp(-p.max_speed, p.max_speed) * p.counts_per_unit).round() as i32;
         let (cl, cr) = (c(l), c(r));
         self.last_forward = cl + cr;
+        // Only hard turns count (jitter flips the sign of small ones all the time).
+        let hard = f64::from((cr - cl).abs()) >= p.oscillation_turn * p.counts_per_unit;
+        self.turns
+            .push_back(if hard { (cr - cl).signum() as i8 } else { 0 });
+        if self.turns.len() > p.oscillation_window {
+            self.turns.pop_front();
+        }
+        let flips = self
+            .turns
+            .iter()
+            .zip(self.turns.iter().skip(1))
+            .filter(|(a, b)| **a != 0 && **b != 0 && a != b)
+            .count();
+        if flips >= p.oscillation_flips && matches!(self.mode, Mode::Go | Mode::Commit(_)) {
+            self.oscillations += 1;
+            self.turns.clear();
+            self.mode = Mode::Straight(p.commit_steps);
+        }
         (cl, cr)
     }
 
@@ -356,24 +475,38 @@ impl FrontierExplorer {
         if let (Some(m), Some(est)) = (self.memory.as_mut(), self.last_est) {
             let here = m.cell_of(est.x, est.y);
             if let Some(pl) = &self.plan {
-                m.penalize(pl.target, p.fail_penalty);
+                m.penalize(pl.target, p.penalty_for(pl.kind));
             }
             m.harden(here, hardness);
             self.replan(here, true, rng);
         }
+        // Escapes in quick succession: the planned way out keeps failing here, so the
+        // next one is random, as the Braitenberg wanderer's (spin a random angle, up to
+        // about 180°, then go on).
+        let repeated = self
+            .last_escape
+            .is_some_and(|s| self.steps - s <= p.repeat_escape_steps);
+        self.last_escape = Some(self.steps);
+        let spin = repeated.then(|| {
+            let dir = if rng.gen_bool(0.5) { 1.0 } else { -1.0 };
+            (rng.gen_range(2..=9), dir)
+        });
         // Back off, unless the robot was backing (into something behind it): then
         // turn in place at once (a disc turning in place sweeps nothing new).
-        self.mode = if self.last_forward < 0 {
-            Mode::Turn(p.max_turn_steps)
-        } else {
-            Mode::Back(2)
+        self.spin_next = None;
+        self.mode = match (self.last_forward < 0, spin) {
+            (true, Some((k, dir))) => Mode::Spin(k, dir),
+            (true, None) => Mode::Turn(p.max_turn_steps),
+            (false, spin) => {
+                self.spin_next = spin;
+                Mode::Back(2)
+            }
         };
     }
 
     fn weights(&self) -> PlanWeights {
         PlanWeights {
             visit: self.params.visit_weight,
-            marked: self.params.marked_cost,
         }
     }
 

@@ -46,6 +46,8 @@ pub struct SimConfig {
     pub recalibration: Option<RecalibrationPolicy>,
     /// Which explorer drives (default: the frontier explorer).
     pub explorer: ExplorerKind,
+    /// The frontier explorer's parameters.
+    pub frontier: FrontierParams,
     /// The Braitenberg wanderer's parameters, and the stuck detection both explorers
     /// share ([`ExploreParams::stuck_window_steps`], [`ExploreParams::stuck_mm`]).
     pub explore: ExploreParams,
@@ -63,6 +65,7 @@ impl Default for SimConfig {
             calibration: Calibration::nominal(),
             recalibration: Some(RecalibrationPolicy::default()),
             explorer: ExplorerKind::default(),
+            frontier: FrontierParams::default(),
             explore: ExploreParams::default(),
             collision_substeps: 8,
         }
@@ -70,22 +73,17 @@ impl Default for SimConfig {
 }
 
 /// The explorer that drives a run.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum ExplorerKind {
     /// Braitenberg avoidance steered by a visit memory toward new places (the default;
-    /// [`crate::robot::frontier`]).
-    Frontier(FrontierParams),
+    /// [`crate::robot::frontier`]; `SimConfig::frontier` holds its parameters).
+    #[default]
+    Frontier,
     /// The Braitenberg wanderer with jitter, wander turns and random escapes
     /// ([`crate::robot::braitenberg`]; `SimConfig::explore` holds its parameters). It
     /// gets trapped in some worlds (a gap between a small obstacle and a wall, a narrow
     /// pinch); kept for comparison (`--explorer braitenberg`).
     Braitenberg,
-}
-
-impl Default for ExplorerKind {
-    fn default() -> Self {
-        ExplorerKind::Frontier(FrontierParams::default())
-    }
 }
 
 /// The explorer of one run.
@@ -98,7 +96,9 @@ impl Driver {
     fn new(cfg: &SimConfig) -> Driver {
         match cfg.explorer {
             ExplorerKind::Braitenberg => Driver::Braitenberg(Explorer::new(cfg.explore)),
-            ExplorerKind::Frontier(p) => Driver::Frontier(Box::new(FrontierExplorer::new(p))),
+            ExplorerKind::Frontier => {
+                Driver::Frontier(Box::new(FrontierExplorer::new(cfg.frontier)))
+            }
         }
     }
 
@@ -274,7 +274,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
     header.extra.insert(
         "explorer".into(),
         match cfg.explorer {
-            ExplorerKind::Frontier(_) => "frontier",
+            ExplorerKind::Frontier => "frontier",
             ExplorerKind::Braitenberg => "braitenberg",
         }
         .into(),

@@ -26,8 +26,9 @@ pub struct CellState {
     pub penalty: u32,
     /// Added to the cost of passing through the cell, cells.
     pub hardness: u32,
-    /// The robot's centre came within the explored radius of the cell's centre.
-    pub explored: bool,
+    /// Steps at which the robot's centre was within the explored radius of the cell's
+    /// centre (> 0: explored).
+    pub seen: u32,
 }
 
 /// The grid. Cells start unknown.
@@ -54,10 +55,8 @@ const MARGIN: i32 = 8;
 /// Weights of [`VisitMemory::plan`]'s target costs, in cells of path.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PlanWeights {
-    /// Per step spent in a cell ([`TargetKind::Revisit`]).
+    /// Per sight of a [`TargetKind::Revisit`] cell.
     pub visit: f64,
-    /// For a [`TargetKind::Marked`] cell.
-    pub marked: f64,
 }
 
 /// What a planner found: the target cell, its cost and the path to it (start first).
@@ -157,20 +156,21 @@ impl VisitMemory {
             .map_or_else(CellState::default, |i| self.cells[i])
     }
 
-    /// Counts one step spent at `(x, y)` and marks the cells whose centre lies within
-    /// `explore_mm` of it explored.
+    /// Counts one step spent at `(x, y)`, and one sight of every cell whose centre lies
+    /// within `explore_mm` of it (and of its own cell).
     pub fn visit(&mut self, x: f64, y: f64, explore_mm: f64) {
         let c = self.cell_of(x, y);
         let s = self.state_mut(c);
         s.visits = s.visits.saturating_add(1);
-        s.explored = true;
+        s.seen = s.seen.saturating_add(1);
         let reach = (explore_mm / self.cell_mm).ceil() as i32;
         for dr in -reach..=reach {
             for dc in -reach..=reach {
                 let n = (c.0 + dc, c.1 + dr);
                 let m = self.centre(n);
-                if (m[0] - x).hypot(m[1] - y) <= explore_mm {
-                    self.state_mut(n).explored = true;
+                if n != c && (m[0] - x).hypot(m[1] - y) <= explore_mm {
+                    let t = self.state_mut(n);
+                    t.seen = t.seen.saturating_add(1);
                 }
             }
         }
@@ -193,6 +193,17 @@ impl VisitMemory {
         s.penalty = s.penalty.saturating_add(amount);
     }
 
+    /// Halves every cell's sightings, penalty and hardness (rounding down): old
+    /// evidence fades, so that a cell closed by a few stray sightings or unlucky
+    /// attempts opens again, while an obstacle the robot keeps seeing stays sighted.
+    pub fn fade(&mut self) {
+        for s in &mut self.cells {
+            s.marks /= 2;
+            s.penalty /= 2;
+            s.hardness /= 2;
+        }
+    }
+
     /// Adds `amount` to the cost of passing through a cell.
     pub fn harden(&mut self, c: Cell, amount: u32) {
         let s = self.state_mut(c);
@@ -203,7 +214,15 @@ impl VisitMemory {
     /// [sighted](VisitMemory::is_sighted) and not given up?
     pub fn is_passable(&self, c: Cell) -> bool {
         let s = self.state(c);
-        s.visits > 0 || (s.explored && !self.is_sighted(c) && s.penalty < self.give_up_penalty)
+        s.visits > 0 || (s.seen > 0 && !self.is_sighted(c) && s.penalty < self.give_up_penalty)
+    }
+
+    /// Might the cell lead somewhere new: a 4-neighbour is a frontier cell (never seen,
+    /// not sighted, not given up)?
+    pub fn is_promising(&self, c: Cell) -> bool {
+        [(1, 0), (-1, 0), (0, 1), (0, -1)]
+            .iter()
+            .any(|&(dx, dy)| self.target_kind((c.0 + dx, c.1 + dy)) == TargetKind::Frontier)
     }
 
     /// Which kind of target a cell is (see [`TargetKind`]).
@@ -221,15 +240,16 @@ impl VisitMemory {
     /// The target to go to from `from`. The search runs over passable cells
     /// (8-connected, no corner cutting; entering a cell costs 1 plus its hardness) and
     /// also reaches, without going through, the cells 4-adjacent to them. Every cell it
-    /// reaches but the start is a candidate, by kind:
-    /// - [`TargetKind::Frontier`]: path cost + penalty;
-    /// - [`TargetKind::Marked`] (it may still be passable: a narrow gap's cells hold the
-    ///   gap's edges): path cost + `weights.marked` + penalty;
-    /// - [`TargetKind::Revisit`]: path cost + `weights.visit`·visits + penalty.
+    /// reaches but the start is a candidate; by rank:
+    /// 1. [`TargetKind::Frontier`] (explore first);
+    /// 2. [`TargetKind::Marked`] cells that are [promising](VisitMemory::is_promising)
+    ///    and not given up (a narrow gap's cells hold the gap's edges: probe them);
+    /// 3. [`TargetKind::Revisit`], costing `weights.visit`·seen more (go where the robot
+    ///    has been least).
     ///
-    /// Any frontier cell beats every other kind (explore first); otherwise the cheapest
-    /// wins. `noise()` (≥ 0, the caller's randomness, drawn once per candidate in a fixed
-    /// order) is added to every cost. `None` when the search reaches nothing.
+    /// The lowest rank wins, then the lowest cost: path cost + penalty + `noise()` (≥ 0,
+    /// the caller's randomness, drawn once per candidate in a fixed order) + the rank's
+    /// term. `None` when the search reaches nothing.
     pub fn plan(
         &self,
         from: Cell,
@@ -237,7 +257,7 @@ impl VisitMemory {
         mut noise: impl FnMut() -> f64,
     ) -> Option<Plan> {
         let search = self.search(from)?;
-        let mut best: Option<(bool, f64, usize, TargetKind)> = None;
+        let mut best: Option<(u8, f64, usize, TargetKind)> = None;
         for (i, &d) in search.dist.iter().enumerate() {
             if d == u32::MAX || i == search.start {
                 continue;
@@ -245,19 +265,18 @@ impl VisitMemory {
             let c = search.cell(i);
             let s = self.state(c);
             let kind = self.target_kind(c);
-            let mut cost = d as f64 + noise();
-            match kind {
-                TargetKind::Frontier => cost += s.penalty as f64,
-                TargetKind::Marked => cost += weights.marked + s.penalty as f64,
-                TargetKind::Revisit => cost += weights.visit * s.visits as f64 + s.penalty as f64,
-            }
-            let explore = kind == TargetKind::Frontier;
-            let better = match best {
-                None => true,
-                Some((be, bc, _, _)) => (explore && !be) || (explore == be && cost < bc),
+            let rank = match kind {
+                TargetKind::Frontier => 0,
+                TargetKind::Marked if s.penalty < self.give_up_penalty && self.is_promising(c) => 1,
+                TargetKind::Marked => continue,
+                TargetKind::Revisit => 2,
             };
-            if better {
-                best = Some((explore, cost, i, kind));
+            let mut cost = d as f64 + noise() + s.penalty as f64;
+            if kind == TargetKind::Revisit {
+                cost += weights.visit * s.seen as f64;
+            }
+            if best.is_none_or(|(br, bc, _, _)| rank < br || (rank == br && cost < bc)) {
+                best = Some((rank, cost, i, kind));
             }
         }
         let (_, cost, target, kind) = best?;
@@ -395,11 +414,8 @@ mod tests {
     fn explores_around_the_centre() {
         let mut m = VisitMemory::new(50.0, 2, 30, 25.0, 25.0);
         m.visit(25.0, 25.0, 50.0);
-        assert!(m.state((1, 0)).explored && m.state((0, -1)).explored);
-        assert!(
-            !m.state((1, 1)).explored,
-            "the diagonal centre is 71 mm away"
-        );
+        assert!(m.state((1, 0)).seen > 0 && m.state((0, -1)).seen > 0);
+        assert_eq!(m.state((1, 1)).seen, 0, "the diagonal centre is 71 mm away");
         assert!(m.is_passable((1, 0)));
         m.mark(75.0, 25.0);
         m.mark(75.0, 25.0);
@@ -423,10 +439,7 @@ mod tests {
         }
         m.mark(-25.0, 25.0);
         // Only (4, 1) and (5, 0) are frontier cells; either beats the nearer ones.
-        let w = PlanWeights {
-            visit: 0.0,
-            marked: 0.0,
-        };
+        let w = PlanWeights { visit: 0.0 };
         let p = m.plan((0, 0), &w, || 0.0).unwrap();
         assert_eq!(p.kind, TargetKind::Frontier);
         assert!(p.target == (5, 0) || p.target == (4, 1), "{p:?}");
