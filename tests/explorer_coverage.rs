@@ -155,8 +155,10 @@ fn run(world: &World, seed: u64, explorer: ExplorerKind) -> (Vec<Pose>, usize) {
 
 /// The traps and our other hard worlds, 1000 stops: the frontier explorer
 /// covers at least 95 % of the reachable space, no 50 mm cell holds more than 5 % of
-/// the stops, and it bumps little. (Measured over seeds 1–40: coverage ≥ 0.998 on all
-/// of these worlds; the largest cell share 4.4 %, on wall_circles.)
+/// the stops, and it bumps little. Measured over seeds 1–40 (`examples/explorer_table`):
+/// the least coverage 1.000 on l_room, serpentine, wall_circles, door_80 and diagonal,
+/// 0.998 on cluttered, 0.906 on corridor_maze (one seed; the next least 0.968); the
+/// largest cell share 4.3 % (corridor_maze); at most 11 bumps in a run.
 #[test]
 fn the_frontier_explorer_covers_hard_worlds_without_traps() {
     let cases: [(&str, &[u64]); 7] = [

@@ -234,8 +234,9 @@ fn a_step_into_a_wall_is_cut_short_and_never_overlaps() {
 
 /// A long arena with a cylinder 100 mm below the top wall: without stuck detection the
 /// Braitenberg wanderer sat between them for 958 of 1000 stops (its two sides cancel).
-/// Both explorers get out (the default frontier explorer: at most 2 % of the stops in
-/// one 50 mm cell here, the wanderer up to 15 %: tests/explorer_coverage.rs).
+/// Both explorers get out here (this world is `tests/fixtures/worlds/long_room.toml`
+/// less two obstacles; there the wanderer still piles up to 15 % of its stops in one
+/// 50 mm cell, the frontier explorer at most 2.6 %).
 #[test]
 fn the_explorer_escapes_braitenberg_traps() {
     let text = r#"

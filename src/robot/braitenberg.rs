@@ -6,6 +6,12 @@
 //! random wander turns that start now and then and last a few steps, and an escape
 //! manoeuvre (back off, then spin a random angle) after a bump or when the robot has
 //! not got anywhere for a while (see [`ExploreParams::stuck_window_steps`]).
+//!
+//! This wanderer gets trapped in some worlds (it sat in a 94 mm gap between a small
+//! circle and a wall for a fifth of its stops, and never passes a 95 mm pinch); the
+//! default explorer is [`crate::robot::frontier`], which uses the same matrix. This one
+//! stays for comparison (`--explorer braitenberg`); its stuck detection parameters are
+//! shared by both.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};

@@ -1,27 +1,46 @@
 //! The default explorer: Braitenberg obstacle avoidance steered toward places it has
-//! not been (our design; paper §VI only says the robot explores in discrete steps).
+//! not been (our design; paper §VI only says the robot explores in discrete steps, and
+//! DESIGN §5 asks for some randomness so that 1000 stops cover the arena).
 //!
-//! Each step the wheel speeds are Webots' Braitenberg response
-//! ([`WEBOTS_MATRIX`] applied to 1 − s/512), split into a forward part v and a turn ω,
-//! plus:
-//! - **a heading toward somewhere new**: the robot keeps a [`VisitMemory`] of 50 mm
-//!   cells in the frame it knows (its odometric estimate) — steps spent per cell, and
-//!   obstacle sightings from readings ≥ [`FrontierParams::mark_reading`]. It picks a
-//!   target by a breadth-first search over the cells it has been in: the nearest
-//!   unknown cell next to them (a frontier), or a visited cell whose visits make it
-//!   cheap, whichever costs least (path length + `visit_weight`·visits + penalties +
-//!   seeded noise), and turns toward a cell a few steps along the path. The turn is
-//!   damped near obstacles, so Braitenberg keeps the body clear and the robot still
-//!   goes close to surfaces (frontier cells lie along them).
-//! - **keep going**: when the way ahead is clear (front readings below
-//!   `front_clear_reading`) v is at least `min_forward`, so readings alike on both
-//!   sides (a gap between an obstacle and a wall) do not stop or reverse the robot.
-//! - **a way out that goes somewhere new**: after a bump, when stuck (the simulator's
-//!   stuck detection), or when a target takes more than its step budget, the target's
-//!   cell is penalised (a failed attempt counts like visits), the robot backs off,
-//!   turns in place toward a newly planned target and then holds that heading for
-//!   `commit_steps` (a minimum straight run; Braitenberg still avoids obstacles).
-//! - Gaussian jitter on each wheel, and noise in the target costs: seeded randomness.
+//! Each step the wheel speeds are Webots' Braitenberg response ([`WEBOTS_MATRIX`] on
+//! 1 − s/512), split into a forward part v and a turn ω, plus Gaussian jitter on each
+//! wheel, and:
+//! - **a heading toward somewhere new.** The robot keeps a [`VisitMemory`] of 50 mm
+//!   cells in the frame it knows, its odometric estimate (periodically corrected): the
+//!   steps its centre spent in each cell, which cells it came within
+//!   [`FrontierParams::explore_mm`] of (*seen*), and obstacle sightings (a reading of at
+//!   least [`FrontierParams::mark_reading`] puts a point on the sensor's axis at the
+//!   distance Table I gives, and one [`FrontierParams::mark_behind_mm`] behind it; a
+//!   bump puts one at the contact point). Every [`FrontierParams::replan_steps`] it
+//!   searches the cells it can pass ([`VisitMemory::plan`]) for a target: the nearest
+//!   never-seen cell (a frontier); when none is left, a sighted cell next to one (a
+//!   probe: narrow gaps look like walls in 50 mm cells); else the cell seen least
+//!   (path cost + [`FrontierParams::visit_weight`]·seen). Costs carry seeded noise. It
+//!   steers toward a cell [`FrontierParams::lookahead_cells`] along the path, the turn
+//!   fading out near obstacles (Braitenberg keeps the body clear, and the robot still
+//!   goes close to surfaces: frontier cells lie along them) and gentle once the world
+//!   is explored ([`FrontierParams::revisit_heading_turn`]), so that Braitenberg shapes
+//!   the paths as in the paper.
+//! - **keep going.** When the way straight ahead is clear, v is at least
+//!   [`FrontierParams::min_forward`] (near obstacles) to [`FrontierParams::cruise`] (in
+//!   the open), so readings alike on both sides (a gap between a small obstacle and a
+//!   wall) do not stop or reverse the robot.
+//! - **oscillation.** Hard turns that flip sign step after step (the two sides
+//!   answering each other in a gap) start a straight run with Braitenberg's turn damped.
+//! - **a way out that goes somewhere new.** After a bump, when stuck (the simulator's
+//!   stuck detection on raw dead reckoning) or when a target takes more than its step
+//!   budget, the target is penalised (a frontier cell is given up after three failures,
+//!   a probe after one), the cell the robot is in gets harder to pass (the planner routes
+//!   around it), the robot backs off, turns in place toward a newly planned target and
+//!   holds that heading for [`FrontierParams::commit_steps`] (a minimum straight run;
+//!   Braitenberg still avoids obstacles). An escape soon after another is random instead
+//!   (a spin of random direction and length, as the wanderer's), which breaks loops.
+//! - **fading evidence.** Every [`FrontierParams::fade_steps`] the sightings, penalties
+//!   and hardness halve, so that a passage closed by a few stray sightings or unlucky
+//!   attempts opens again while obstacles the robot keeps seeing stay sighted.
+//!
+//! Everything is deterministic in the run's seed. Because the robot steers by its
+//! estimate, its true path depends on the odometry configuration.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -73,13 +92,15 @@ pub struct FrontierParams {
     pub mark_reading: f64,
     /// A second sighting this far behind the first, mm (0: the same point again).
     pub mark_behind_mm: f64,
-    /// Target cost per step spent in a visited cell, cells of path.
+    /// Target cost per sight of a cell to revisit (see [`VisitMemory::plan`]), cells
+    /// of path.
     pub visit_weight: f64,
-    /// Sightings that make a cell "marked".
+    /// Sightings that make a never-visited cell an obstacle for the planner.
     pub min_marks: u32,
     /// Penalty added to a target's cell when an attempt on it fails, cells of path.
     pub fail_penalty: u32,
-    /// Penalty at which a never-visited cell is given up (see [`VisitMemory`]).
+    /// Penalty at which a never-visited cell is given up (no longer a target nor
+    /// passable; see [`VisitMemory`]).
     pub give_up_penalty: u32,
     /// Penalty added to a sighted cell when a probe of it fails (`give_up_penalty`:
     /// one try).
@@ -575,4 +596,28 @@ pub fn reading_distance(sensor: usize, s: f64) -> f64 {
         }
     }
     d[d.len() - 1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reading_distance_inverts_table_one() {
+        assert_eq!(reading_distance(1, 1023.0), 10.0);
+        assert!((reading_distance(1, 629.8) - 30.0).abs() < 1e-9);
+        assert!((reading_distance(1, (629.8 + 425.2) / 2.0) - 32.5).abs() < 1e-9);
+        assert!((reading_distance(6, 17.7) - 50.0).abs() < 1e-9);
+        assert_eq!(reading_distance(1, 0.0), 70.0);
+    }
+
+    #[test]
+    fn plans_a_heading_and_drives_on_in_the_open() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let mut e = FrontierExplorer::new(FrontierParams::default());
+        let (l, r) = e.step(&[0; N_SENSORS], Pose::new(400.0, 400.0, 0.0), &mut rng);
+        assert!(e.target().is_some() && e.heading().is_some());
+        assert!(l + r > 0, "({l}, {r})");
+    }
 }

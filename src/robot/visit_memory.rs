@@ -2,12 +2,14 @@
 //! knows (its odometric pose estimate, periodically corrected). It grows as the robot
 //! goes; nothing in it comes from the true world.
 //!
-//! Per cell it holds the steps the robot's centre spent there (*visits*), whether the
-//! centre came within the explored radius of the cell's centre (*explored*), obstacle
-//! *sightings* (points where a reading put a surface), a *penalty* for failed attempts
-//! to get there, and a *hardness* (extra cost of passing through, where the robot got
-//! stuck). A cell is *sighted* with at least [`VisitMemory::min_marks`] sightings;
-//! *passable* when visited, or explored, not sighted and not given up.
+//! Per cell it holds the steps the robot's centre spent there (*visits*), the steps at
+//! which the centre was within the explored radius of the cell's centre (*seen*; a cell
+//! seen at least once is *explored*), obstacle *sightings* (points where a reading put
+//! a surface), a *penalty* for failed attempts to get there, and a *hardness* (extra
+//! cost of passing through, where the robot got stuck). A cell is *sighted* with at
+//! least [`VisitMemory::min_marks`] sightings, *given up* when never visited and its
+//! penalty reached [`VisitMemory::give_up_penalty`], and *passable* when visited, or
+//! explored, not sighted and not given up.
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
