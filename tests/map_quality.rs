@@ -5,25 +5,28 @@ mod common;
 use std::path::Path;
 
 use gridfuse::fusion::{FusionRule, PriorMode};
-use gridfuse::ism::Model;
+use gridfuse::ism::{Model, SensorModel};
 use gridfuse::pipeline::map_job::{select_stops, MapResult};
-use gridfuse::pipeline::{Backend, MapJob, MapOptions, PoseSource, SaturationPolicy};
+use gridfuse::pipeline::{
+    Backend, MapJob, MapOptions, PoseSource, RepeatPolicy, SaturationPolicy,
+};
 
 fn maps(poses: PoseSource, variants: Vec<(FusionRule, PriorMode)>) -> Vec<MapResult> {
     let (world, log) = common::default_four_boxes_run();
-    let model = Model::default_model();
+    let model = SensorModel::Learned(Model::default_model());
     let options = MapOptions {
         variants,
         eps: 0.001,
         clamp_belief: None,
         saturation: SaturationPolicy::Skip,
         poses,
+        repeats: RepeatPolicy::default(),
         cell_mm: 1.0,
         cols: 800,
         rows: 800,
         origin_mm: [0.0, 0.0],
     };
-    let sel = select_stops(&log, poses, SaturationPolicy::Skip, Path::new("sim")).unwrap();
+    let sel = select_stops(&log, &options.stop_policy(), Path::new("sim")).unwrap();
     assert!(
         sel.stops.len() > 900,
         "only {} stops fused",

@@ -42,15 +42,14 @@ pub fn map_log(
     let options = m.options(world)?;
     let selected = select_stops(
         log,
-        options.poses,
-        options.saturation,
+        &options.stop_policy(),
         log_file.unwrap_or(Path::new("(simulated run)")),
     )?;
     if m.verbose {
         eprintln!(
             "gridfuse: mapping {} stops on {}",
             selected.stops.len(),
-            backend.describe()
+            backend.describe_for(&model)
         );
     }
     let job = MapJob {
@@ -65,25 +64,21 @@ pub fn map_log(
         log_file,
         log,
         selected: &selected,
-        backend: backend.describe(),
+        backend: backend.describe_for(&model),
         options: &options,
-        model_source: m
-            .model
-            .as_ref()
-            .map_or("built-in fixtures/ism_12_10_1.json".into(), |p| {
-                p.display().to_string()
-            }),
+        model_source: m.model_source(),
     };
     write_outputs(out, &results, &info, world)?;
     println!(
-        "fused {} of {} stops ({} skipped: saturated) into {}x{} cells of {} mm on {} in {:.2} s -> {}",
+        "fused {} of {} stops ({} skipped: saturated, {} repeats) into {}x{} cells of {} mm on {} in {:.2} s -> {}",
         selected.stops.len(),
         selected.total,
         selected.skipped_saturated,
+        selected.skipped_repeats,
         options.cols,
         options.rows,
         options.cell_mm,
-        backend.describe(),
+        backend.describe_for(&model),
         secs,
         out.display()
     );

@@ -5,8 +5,12 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use crate::fusion::{FusionRule, PriorMode};
+use crate::ism::analytic::AnalyticIsm;
 use crate::ism::model_file::Model;
-use crate::pipeline::{BackendChoice, MapOptions, PoseSource, SaturationPolicy};
+use crate::ism::{IsmKind, SensorModel};
+use crate::pipeline::{
+    BackendChoice, MapOptions, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy,
+};
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -34,13 +38,31 @@ pub struct MapArgs {
     /// Stops with a saturated (1023) averaged reading: skip (paper §III-C) or keep.
     #[arg(long, default_value = "skip", value_parser = ["skip", "keep"])]
     pub saturation: String,
+    /// Stops that repeat an already fused one (within --repeat-mm and --repeat-deg of
+    /// it, reading the same within --repeat-counts + 5 %): skip (the default: one
+    /// observation is not many independent ones) or fuse (the paper's figures).
+    #[arg(long, default_value = "skip", value_parser = ["skip", "fuse"])]
+    pub repeats: String,
+    /// Repeat rule: largest distance to an earlier fused stop, mm.
+    #[arg(long, default_value_t = RepeatRule::default().mm)]
+    pub repeat_mm: f32,
+    /// Repeat rule: largest heading difference, degrees.
+    #[arg(long, default_value_t = RepeatRule::default().deg)]
+    pub repeat_deg: f32,
+    /// Repeat rule: largest difference of an averaged reading, counts (plus 5 %).
+    #[arg(long, default_value_t = RepeatRule::default().counts)]
+    pub repeat_counts: f32,
     /// Fuse at the odometric pose (what the robot knew) or the true pose.
     #[arg(long, default_value = "odometry", value_parser = ["odometry", "truth"])]
     pub poses: String,
     /// gpu, cpu, or auto (the GPU when an adapter exists, else the CPU with a notice).
     #[arg(long, default_value = "auto")]
     pub backend: BackendChoice,
-    /// Inverse sensor model file (default: the shipped fixtures/ism_12_10_1.json).
+    /// Inverse sensor model: network (the learned 12-10-1 network, --model) or
+    /// analytic (the classical baseline from the calibration curve; CPU only).
+    #[arg(long, default_value = "network")]
+    pub ism: IsmKind,
+    /// Network model file (default: the shipped fixtures/ism_12_10_1.json).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Cell edge, mm.
@@ -71,9 +93,29 @@ fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> 
 }
 
 impl MapArgs {
-    /// The model: `--model` or the shipped default.
-    pub fn load_model(&self) -> Result<Model> {
-        Model::load_or_default(self.model.as_deref())
+    /// The inverse sensor model: the network from `--model` or the shipped default, or
+    /// the analytic baseline.
+    pub fn load_model(&self) -> Result<SensorModel> {
+        match self.ism {
+            IsmKind::Network => Ok(SensorModel::Learned(Model::load_or_default(
+                self.model.as_deref(),
+            )?)),
+            IsmKind::Analytic => match &self.model {
+                Some(_) => Err(Error::Usage(
+                    "--model is a network file: it does not go with --ism analytic".into(),
+                )),
+                None => Ok(SensorModel::Analytic(AnalyticIsm::default_model())),
+            },
+        }
+    }
+
+    /// Where the model came from, for the metrics file.
+    pub fn model_source(&self) -> String {
+        match (self.ism, &self.model) {
+            (IsmKind::Analytic, _) => "analytic (calibration curve)".into(),
+            (IsmKind::Network, Some(p)) => p.display().to_string(),
+            (IsmKind::Network, None) => format!("built-in {}", crate::ism::model_file::DEFAULT_MODEL_PATH),
+        }
     }
 
     /// Resolves the options; `world` sizes the map when `--size` is absent.
@@ -142,6 +184,25 @@ impl MapArgs {
             )));
         }
         let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
+        for (name, v) in [
+            ("--repeat-mm", self.repeat_mm),
+            ("--repeat-deg", self.repeat_deg),
+            ("--repeat-counts", self.repeat_counts),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Usage(format!("{name} must be >= 0, got {v}")));
+            }
+        }
+        let repeats = if self.repeats == "fuse" {
+            RepeatPolicy::Fuse
+        } else {
+            RepeatPolicy::Skip(RepeatRule {
+                mm: self.repeat_mm,
+                deg: self.repeat_deg,
+                counts: self.repeat_counts,
+                ..RepeatRule::default()
+            })
+        };
         Ok(MapOptions {
             variants,
             eps: self.eps,
@@ -156,6 +217,7 @@ impl MapArgs {
             } else {
                 PoseSource::Odometry
             },
+            repeats,
             cell_mm: self.cell_mm,
             cols,
             rows,

@@ -5,10 +5,10 @@
 //! evaluated there — exact at any resolution, no resampling. Parts of a disc
 //! outside the map are clipped.
 
-use crate::constants::{ISM_HIDDEN, N_SENSORS};
+use crate::constants::N_SENSORS;
 use crate::fusion::global_map::GlobalMap;
 use crate::fusion::rule::FusionRule;
-use crate::ism::network::Network;
+use crate::ism::sensor_model::LocalModel;
 
 /// One stop to fuse: pose (x mm, y mm, θ rad CCW from +x) and averaged readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,22 +112,33 @@ pub fn for_each_disc_cell(
     }
 }
 
-/// Fuses one stop into the map.
-pub fn fuse_stop(map: &mut GlobalMap, net: &Network, params: &FusionParams, stop: &MapStop) {
-    let pre: [f32; ISM_HIDDEN] = net.stop_pre(&stop.sensors);
+/// Fuses one stop into the map with any local model (the network, whose kernel the
+/// GPU runs, or the analytic baseline).
+pub fn fuse_stop<M: LocalModel + ?Sized>(
+    map: &mut GlobalMap,
+    net: &M,
+    params: &FusionParams,
+    stop: &MapStop,
+) {
+    let pre = net.prepare(&stop.sensors);
     let r = params.radius_mm;
     let (sin_t, cos_t) = stop.theta_rad.sin_cos();
     let mut sum = std::mem::take(&mut map.sum);
     for_each_disc_cell(map, stop, r, |i, dx, dy| {
         let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
-        let p = net.eval_cell(&pre, lx, ly, r);
+        let p = net.eval(&pre, lx, ly, r);
         sum[i] = params.update(sum[i], p);
     });
     map.sum = sum;
 }
 
 /// Fuses stops in order.
-pub fn fuse_stops(map: &mut GlobalMap, net: &Network, params: &FusionParams, stops: &[MapStop]) {
+pub fn fuse_stops<M: LocalModel + ?Sized>(
+    map: &mut GlobalMap,
+    net: &M,
+    params: &FusionParams,
+    stops: &[MapStop],
+) {
     for s in stops {
         fuse_stop(map, net, params, s);
     }

@@ -4,7 +4,7 @@ use std::str::FromStr;
 
 use crate::fusion::{cpu_mapper, FusionParams, GlobalMap, MapStop};
 use crate::gpu::{GpuContext, GpuMapper};
-use crate::ism::Network;
+use crate::ism::SensorModel;
 use crate::Result;
 
 /// `--backend`: `gpu`, `cpu` or `auto` (the GPU when an adapter exists, else the CPU).
@@ -63,20 +63,35 @@ impl Backend {
         }
     }
 
-    /// Fuses stops (in order) into the map.
+    /// Fuses stops (in order) into the map. The analytic model has no GPU kernel: it
+    /// always runs on the CPU reference.
     pub fn fuse(
         &mut self,
         map: &mut GlobalMap,
-        net: &Network,
+        model: &SensorModel,
         params: &FusionParams,
         stops: &[MapStop],
     ) -> Result<()> {
-        match self {
-            Backend::Cpu => {
-                cpu_mapper::fuse_stops(map, net, params, stops);
+        match (self, model) {
+            (Backend::Cpu, SensorModel::Learned(m)) => {
+                cpu_mapper::fuse_stops(map, &m.network, params, stops);
                 Ok(())
             }
-            Backend::Gpu(m) => m.fuse(map, net, params, stops).map(|_| ()),
+            (_, SensorModel::Analytic(a)) => {
+                cpu_mapper::fuse_stops(map, a, params, stops);
+                Ok(())
+            }
+            (Backend::Gpu(g), SensorModel::Learned(m)) => {
+                g.fuse(map, &m.network, params, stops).map(|_| ())
+            }
+        }
+    }
+
+    /// Where a map with `model` actually runs, for messages.
+    pub fn describe_for(&self, model: &SensorModel) -> String {
+        match model {
+            SensorModel::Analytic(_) => "cpu (the analytic model has no GPU kernel)".into(),
+            SensorModel::Learned(_) => self.describe(),
         }
     }
 }

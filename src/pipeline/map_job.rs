@@ -4,37 +4,20 @@ use std::path::Path;
 
 use serde_json::{json, Value};
 
-use crate::constants::IR_MAX;
 use crate::fusion::cpu_mapper::observed_mask;
 use crate::fusion::metrics::{map_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
-use crate::ism::model_file::Model;
+use crate::ism::SensorModel;
 use crate::output::{
     figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table,
 };
 use crate::pipeline::backend::Backend;
+pub use crate::pipeline::stop_selection::{
+    select_stops, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, SelectedStops, StopPolicy,
+};
 use crate::runlog::RunLog;
 use crate::world::{TruthRaster, World};
 use crate::{Error, Result};
-
-/// Which pose each local map is fused at.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PoseSource {
-    /// What the robot believed (`odom_pose`): the realistic case.
-    Odometry,
-    /// The simulator's true pose (`true_pose`), to separate mapping from localisation.
-    Truth,
-}
-
-/// What to do with a stop where a sensor's averaged reading is saturated (1023).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SaturationPolicy {
-    /// Skip the whole stop (paper §III-C: a saturated reading says nothing about the
-    /// distance). The default.
-    Skip,
-    /// Fuse it anyway.
-    Keep,
-}
 
 /// Mapping options, resolved from the command line.
 #[derive(Debug, Clone)]
@@ -48,6 +31,8 @@ pub struct MapOptions {
     pub clamp_belief: Option<(f32, f32)>,
     pub saturation: SaturationPolicy,
     pub poses: PoseSource,
+    /// Stops that repeat an already fused one (see [`RepeatRule`]).
+    pub repeats: RepeatPolicy,
     /// Cell edge, mm.
     pub cell_mm: f32,
     pub cols: usize,
@@ -56,50 +41,15 @@ pub struct MapOptions {
     pub origin_mm: [f32; 2],
 }
 
-/// The stops of a log, ready to fuse, and what was skipped.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SelectedStops {
-    pub stops: Vec<MapStop>,
-    pub skipped_saturated: usize,
-    pub total: usize,
-}
-
-/// Picks the pose and applies the saturation policy. `--poses truth` needs every stop
-/// to have a true pose (an error naming the stop otherwise).
-pub fn select_stops(
-    log: &RunLog,
-    poses: PoseSource,
-    saturation: SaturationPolicy,
-    log_path: &Path,
-) -> Result<SelectedStops> {
-    let mut out = Vec::with_capacity(log.stops.len());
-    let mut skipped = 0;
-    for s in &log.stops {
-        if saturation == SaturationPolicy::Skip && s.sensors.iter().any(|&v| v >= IR_MAX as f32) {
-            skipped += 1;
-            continue;
+impl MapOptions {
+    /// How stops are selected for these options.
+    pub fn stop_policy(&self) -> StopPolicy {
+        StopPolicy {
+            poses: self.poses,
+            saturation: self.saturation,
+            repeats: self.repeats,
         }
-        let pose = match poses {
-            PoseSource::Odometry => s.odom_pose,
-            PoseSource::Truth => s.true_pose.ok_or_else(|| {
-                Error::invalid(
-                    log_path,
-                    format!("stop {} has no true_pose, needed by --poses truth", s.stop),
-                )
-            })?,
-        };
-        out.push(MapStop {
-            x_mm: pose.x as f32,
-            y_mm: pose.y as f32,
-            theta_rad: pose.theta as f32,
-            sensors: s.sensors,
-        });
     }
-    Ok(SelectedStops {
-        stops: out,
-        skipped_saturated: skipped,
-        total: log.stops.len(),
-    })
 }
 
 /// Mean position (mm) and heading (degrees) error of the odometric poses, over the
@@ -139,7 +89,8 @@ pub struct MapResult {
 
 /// A configured mapping job.
 pub struct MapJob<'a> {
-    pub model: &'a Model,
+    /// The inverse sensor model.
+    pub model: &'a SensorModel,
     pub options: MapOptions,
     /// The world, for metrics (optional for real robots' logs).
     pub world: Option<&'a World>,
@@ -159,7 +110,7 @@ impl MapJob<'_> {
         let o = &self.options;
         let observed = {
             let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-            observed_mask(&probe, self.model.radius_mm, stops)
+            observed_mask(&probe, self.model.radius_mm(), stops)
         };
         let truth = self.world.map(|w| {
             TruthRaster::new(
@@ -175,13 +126,13 @@ impl MapJob<'_> {
             let params = FusionParams::new(
                 rule,
                 prior,
-                self.model.prior,
+                self.model.prior(),
                 o.eps,
                 o.clamp_belief,
-                self.model.radius_mm,
+                self.model.radius_mm(),
             );
             let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-            backend.fuse(&mut map, &self.model.network, &params, stops)?;
+            backend.fuse(&mut map, self.model, &params, stops)?;
             let probabilities = map.probabilities(rule);
             let metrics = match (&truth, self.world) {
                 (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
@@ -239,8 +190,11 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
         "clamp_belief": o.clamp_belief.map(|(a, b)| vec![a, b]),
         "stops_total": info.selected.total,
         "stops_fused": info.selected.stops.len(),
-        "stops_skipped": info.selected.skipped_saturated,
+        "stops_skipped": info.selected.skipped_saturated + info.selected.skipped_repeats,
+        "stops_skipped_saturated": info.selected.skipped_saturated,
+        "stops_skipped_repeats": info.selected.skipped_repeats,
         "saturation": match o.saturation { SaturationPolicy::Skip => "skip", SaturationPolicy::Keep => "keep" },
+        "repeats": match o.repeats { RepeatPolicy::Skip(_) => "skip", RepeatPolicy::Fuse => "fuse" },
     });
     if let Some((mm, deg)) = mean_pose_error(info.log) {
         v["mean_pose_error_mm"] = json!(mm);

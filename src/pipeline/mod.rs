@@ -3,6 +3,8 @@
 
 pub mod backend;
 pub mod map_job;
+pub mod stop_selection;
 
 pub use backend::{Backend, BackendChoice};
-pub use map_job::{MapJob, MapOptions, PoseSource, SaturationPolicy};
+pub use map_job::{MapJob, MapOptions};
+pub use stop_selection::{PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, StopPolicy};
