@@ -144,6 +144,56 @@ pub fn fuse_stops<M: LocalModel + ?Sized>(
     }
 }
 
+/// Fuses stops in order into several maps of the same grid at once, one rule each
+/// (`params[k]` for `maps[k]`): the network is evaluated once per (cell, stop) and
+/// every map's J-sum is updated from that output — bit for bit what [`fuse_stops`]
+/// gives each map alone, at about the cost of one.
+///
+/// # Panics
+/// If `maps` and `params` differ in length, or the maps' grids differ.
+pub fn fuse_stops_multi<M: LocalModel + ?Sized>(
+    maps: &mut [GlobalMap],
+    net: &M,
+    params: &[FusionParams],
+    stops: &[MapStop],
+) {
+    assert_eq!(maps.len(), params.len(), "fuse_stops_multi: one rule per map");
+    let Some((first, rest)) = maps.split_first_mut() else {
+        return;
+    };
+    assert!(
+        rest.iter().all(|m| m.cols == first.cols
+            && m.rows == first.rows
+            && m.cell_mm == first.cell_mm
+            && m.origin_mm == first.origin_mm),
+        "fuse_stops_multi: the maps must share one grid"
+    );
+    let r = params[0].radius_mm;
+    assert!(
+        params.iter().all(|p| p.radius_mm == r),
+        "fuse_stops_multi: one radius"
+    );
+    let mut sums: Vec<Vec<f32>> = std::iter::once(std::mem::take(&mut first.sum))
+        .chain(rest.iter_mut().map(|m| std::mem::take(&mut m.sum)))
+        .collect();
+    for stop in stops {
+        let pre = net.prepare(&stop.sensors);
+        let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+        for_each_disc_cell(first, stop, r, |i, dx, dy| {
+            let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
+            let p = net.eval(&pre, lx, ly, r);
+            for (sum, params) in sums.iter_mut().zip(params) {
+                sum[i] = params.update(sum[i], p);
+            }
+        });
+    }
+    let mut sums = sums.into_iter();
+    first.sum = sums.next().expect("one sum per map");
+    for (m, s) in rest.iter_mut().zip(sums) {
+        m.sum = s;
+    }
+}
+
 /// Marks the cells some stop's disc touched (the "observed" cells of DESIGN §8),
 /// with the same disc test as [`fuse_stop`].
 pub fn observed_mask(map: &GlobalMap, radius_mm: f32, stops: &[MapStop]) -> Vec<bool> {

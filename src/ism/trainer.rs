@@ -268,9 +268,10 @@ pub struct Provenance {
     pub positions: String,
 }
 
-/// Builds the training set, trains, and returns the model with its training record
-/// (seed, world, targets, patterns, MSE, …) and the training outcome. Deterministic for
-/// given inputs: the record holds no times or paths other than the given labels.
+/// Builds the training set in one world at the given positions (the paper's setup),
+/// trains, and returns the model with its training record (seed, world, targets,
+/// patterns, MSE, …) and the training outcome. Deterministic for given inputs: the
+/// record holds no times or paths other than the given labels.
 pub fn train_model(
     world: &crate::world::World,
     positions: &[crate::ism::training_set::TrainingPosition],
@@ -279,8 +280,27 @@ pub fn train_model(
     cfg: &TrainConfig,
     progress: &ProgressBar,
 ) -> crate::Result<(crate::ism::Model, TrainOutcome)> {
-    use crate::ism::training_set::{TargetMode, TrainingSet, VISIBLE_DEPTH_MM};
-    let set = TrainingSet::build(world, positions, set_cfg);
+    let set = crate::ism::training_set::TrainingSet::build(world, positions, set_cfg);
+    let record = serde_json::json!({
+        "world": provenance.world,
+        "world_name": world.name,
+        "positions": provenance.positions,
+        "positions_count": positions.len(),
+        "headings": set_cfg.headings,
+    });
+    train_set_model(&set, record, cfg, progress)
+}
+
+/// Trains on a built set and returns the model; its training record is `record` (a JSON
+/// object saying where the set came from) plus the set's and the training's facts.
+pub fn train_set_model(
+    set: &crate::ism::training_set::TrainingSet,
+    record: serde_json::Value,
+    cfg: &TrainConfig,
+    progress: &ProgressBar,
+) -> crate::Result<(crate::ism::Model, TrainOutcome)> {
+    use crate::ism::training_set::{TargetMode, VISIBLE_DEPTH_MM};
+    let set_cfg = set.config;
     if set.samples.is_empty() {
         return Err(crate::Error::Usage(
             "the training set has no samples".into(),
@@ -297,7 +317,7 @@ pub fn train_model(
             "the training targets' occupied share is {prior}: need both occupied and free targets"
         )));
     }
-    let out = train(&set, cfg, progress);
+    let out = train(set, cfg, progress);
     if !out.network.is_finite() {
         return Err(crate::Error::Usage(format!(
             "training diverged (non-finite weights after {} samples): lower the learning rate",
@@ -306,11 +326,6 @@ pub fn train_model(
     }
     let mut trained = serde_json::json!({
         "seed": set_cfg.seed,
-        "world": provenance.world,
-        "world_name": world.name,
-        "positions": provenance.positions,
-        "positions_count": positions.len(),
-        "headings": set_cfg.headings,
         "targets": set_cfg.mode.as_str(),
         "patterns": set.patterns.len(),
         "readings_per_pattern": crate::constants::READINGS_PER_STOP,
@@ -329,6 +344,10 @@ pub fn train_model(
         "mse": out.final_block_mse,
         "set_mse": out.set_mse,
     });
+    if let (serde_json::Value::Object(dst), serde_json::Value::Object(src)) = (&mut trained, record)
+    {
+        dst.extend(src);
+    }
     if set_cfg.mode == TargetMode::Visible {
         trained["visible_depth_mm"] = serde_json::json!(VISIBLE_DEPTH_MM);
         trained["hidden_points_dropped"] = serde_json::json!(set.hidden_dropped);

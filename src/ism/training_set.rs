@@ -64,6 +64,12 @@ pub enum TargetMode {
     /// centre meets another obstacle first (or enters its own obstacle deeper than
     /// [`VISIBLE_DEPTH_MM`]) is left out.
     Visible,
+    /// What the sensors could tell: a point under the body, or inside some sensor's
+    /// cone and no farther than that sensor can sense along the line to it (see
+    /// [`sensed`]), gets its ground-truth occupancy; every other point (behind a face,
+    /// between the cones, out of range) gets the prior, the share of occupied points
+    /// among the sensed ones, so the network learns to say "nothing new" there.
+    Sensed,
 }
 
 impl TargetMode {
@@ -72,6 +78,7 @@ impl TargetMode {
         match self {
             TargetMode::Truth => "truth",
             TargetMode::Visible => "visible",
+            TargetMode::Sensed => "sensed",
         }
     }
 }
@@ -88,7 +95,8 @@ impl FromStr for TargetMode {
         match s {
             "truth" => Ok(TargetMode::Truth),
             "visible" => Ok(TargetMode::Visible),
-            _ => Err(format!("unknown target mode {s:?} (truth, visible)")),
+            "sensed" => Ok(TargetMode::Sensed),
+            _ => Err(format!("unknown target mode {s:?} (truth, visible, sensed)")),
         }
     }
 }
@@ -406,6 +414,8 @@ impl Default for SetConfig {
 /// One pattern: a pose and its averaged readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pattern {
+    /// Index of its world among the worlds the set was built in (0 for one world).
+    pub world: u32,
     /// The robot's pose (world frame).
     pub pose: Pose,
     /// Average of 10 readings per sensor, counts.
@@ -419,7 +429,8 @@ pub struct Sample {
     pub pattern: u32,
     /// The point in the robot frame, mm (x forward, y left).
     pub local_mm: [f32; 2],
-    /// Ground-truth occupancy: 1.0 inside a wall or obstacle, else 0.0.
+    /// The target: ground-truth occupancy (1.0 inside a wall or obstacle, else 0.0), or
+    /// the prior for points the sensors cannot tell ([`TargetMode::Sensed`]).
     pub target: f32,
     /// The network's 12 inputs for this sample.
     pub features: [f32; ISM_INPUTS],
@@ -443,41 +454,79 @@ impl TrainingSet {
     /// Builds the set: at each position, headings 0°, 5°, …; at each pose, one stop
     /// of 10 readings and `points_per_pattern` points uniform in the disc.
     pub fn build(world: &World, positions: &[TrainingPosition], cfg: SetConfig) -> TrainingSet {
+        let poses: Vec<(u32, Pose)> = positions
+            .iter()
+            .flat_map(|p| {
+                (0..cfg.headings).map(move |h| {
+                    let theta = (h as f64 * 360.0 / cfg.headings as f64).to_radians();
+                    (0, Pose::new(p.x_mm, p.y_mm, theta))
+                })
+            })
+            .collect();
+        TrainingSet::build_at(std::slice::from_ref(world), &poses, cfg)
+    }
+
+    /// Builds the set at the given poses, each in `worlds[index]`: one stop of 10
+    /// readings and `points_per_pattern` points uniform in the disc per pose, in order.
+    ///
+    /// # Panics
+    /// If a pose names a world index out of range (a bug in the caller).
+    pub fn build_at(worlds: &[World], poses: &[(u32, Pose)], cfg: SetConfig) -> TrainingSet {
         let ir = IrModel::default();
         let mut read_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         read_rng.set_stream(1);
         let mut point_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         point_rng.set_stream(2);
         let r = f64::from(cfg.radius_mm);
-        let mut patterns = Vec::with_capacity(positions.len() * cfg.headings);
-        let mut samples =
-            Vec::with_capacity(positions.len() * cfg.headings * cfg.points_per_pattern);
+        let mut patterns = Vec::with_capacity(poses.len());
+        let mut samples = Vec::with_capacity(poses.len() * cfg.points_per_pattern);
+        // Sensed mode: which samples the sensors could not tell (their target is set to
+        // the prior once all sensed points are counted).
+        let mut unknown = Vec::new();
         let mut hidden_dropped = 0;
-        for p in positions {
-            for h in 0..cfg.headings {
-                let theta = (h as f64 * 360.0 / cfg.headings as f64).to_radians();
-                let pose = Pose::new(p.x_mm, p.y_mm, theta);
-                let (_, sensors) = ir.read_stop(world, pose, &mut read_rng);
-                let idx = patterns.len() as u32;
-                patterns.push(Pattern { pose, sensors });
-                for _ in 0..cfg.points_per_pattern {
-                    let local = uniform_in_disc(&mut point_rng, r);
-                    let w = pose.to_world(local);
-                    if cfg.mode == TargetMode::Visible
-                        && !world.line_of_sight([pose.x, pose.y], w, VISIBLE_DEPTH_MM)
+        for &(wi, pose) in poses {
+            let world = &worlds[wi as usize];
+            let (_, sensors) = ir.read_stop(world, pose, &mut read_rng);
+            let idx = patterns.len() as u32;
+            patterns.push(Pattern {
+                world: wi,
+                pose,
+                sensors,
+            });
+            for _ in 0..cfg.points_per_pattern {
+                let local = uniform_in_disc(&mut point_rng, r);
+                let w = pose.to_world(local);
+                match cfg.mode {
+                    TargetMode::Visible
+                        if !world.line_of_sight([pose.x, pose.y], w, VISIBLE_DEPTH_MM) =>
                     {
                         hidden_dropped += 1;
                         continue;
                     }
-                    let target = if world.in_obstacle(w) { 1.0 } else { 0.0 };
-                    let (lx, ly) = (local[0] as f32, local[1] as f32);
-                    samples.push(Sample {
-                        pattern: idx,
-                        local_mm: [lx, ly],
-                        target,
-                        features: features::features(&sensors, lx, ly, cfg.radius_mm),
-                    });
+                    TargetMode::Sensed if !sensed(world, pose, w) => unknown.push(samples.len()),
+                    _ => {}
                 }
+                let target = if world.in_obstacle(w) { 1.0 } else { 0.0 };
+                let (lx, ly) = (local[0] as f32, local[1] as f32);
+                samples.push(Sample {
+                    pattern: idx,
+                    local_mm: [lx, ly],
+                    target,
+                    features: features::features(&sensors, lx, ly, cfg.radius_mm),
+                });
+            }
+        }
+        if !unknown.is_empty() {
+            let known = samples.len() - unknown.len();
+            let occupied = samples.iter().filter(|s| s.target > 0.5).count()
+                - unknown.iter().filter(|&&i| samples[i].target > 0.5).count();
+            let prior = if known > 0 {
+                occupied as f32 / known as f32
+            } else {
+                0.5
+            };
+            for i in unknown {
+                samples[i].target = prior;
             }
         }
         TrainingSet {
@@ -488,14 +537,114 @@ impl TrainingSet {
         }
     }
 
-    /// The occupied share of the targets: the network's prior p0.
+    /// The occupied share of the targets (their mean, counting the prior targets of
+    /// [`TargetMode::Sensed`] as they are): the network's prior p0.
     pub fn occupied_share(&self) -> f64 {
         if self.samples.is_empty() {
             return 0.0;
         }
-        let occ = self.samples.iter().filter(|s| s.target > 0.5).count();
-        occ as f64 / self.samples.len() as f64
+        if self.config.mode != TargetMode::Sensed {
+            let occ = self.samples.iter().filter(|s| s.target > 0.5).count();
+            return occ as f64 / self.samples.len() as f64;
+        }
+        let sum: f64 = self.samples.iter().map(|s| f64::from(s.target)).sum();
+        sum / self.samples.len() as f64
     }
+}
+
+/// Where to train in many worlds: the stops of a simulated run in each (where the
+/// explorer actually stops: near faces at every distance, in corners and gaps) plus
+/// uniform random valid poses (open floor, odd angles).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseSampling {
+    /// Stops of a simulated run per world (its true poses are used).
+    pub run_stops: usize,
+    /// Random valid poses per world.
+    pub random_poses: usize,
+    /// Seed of the runs (world i: seed + i) and of the random poses.
+    pub seed: u64,
+}
+
+/// The training poses in `worlds` (see [`PoseSampling`]): per world, in order, the run's
+/// stops then the random poses; each tagged with its world's index.
+pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, Pose)>> {
+    use crate::robot::simulator::{simulate, SimConfig};
+    let mut out = Vec::with_capacity(worlds.len() * (s.run_stops + s.random_poses));
+    for (i, world) in worlds.iter().enumerate() {
+        let seed = s.seed.wrapping_add(i as u64);
+        if s.run_stops > 0 {
+            let cfg = SimConfig {
+                stops: s.run_stops,
+                seed,
+                ..SimConfig::default()
+            };
+            let (log, _) = simulate(world, &IrModel::default(), &cfg);
+            out.extend(
+                log.stops
+                    .iter()
+                    .filter_map(|st| st.true_pose)
+                    .map(|p| (i as u32, p)),
+            );
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(6);
+        for _ in 0..s.random_poses {
+            let p = crate::ism::evaluate::random_valid_pose(world, &mut rng, 10_000).ok_or_else(
+                || {
+                    Error::Usage(format!(
+                        "no valid robot pose found in training world {:?}",
+                        world.name
+                    ))
+                },
+            )?;
+            out.push((i as u32, p));
+        }
+    }
+    Ok(out)
+}
+
+/// How deep into an obstacle a sensed face reaches, mm: the faces the map is scored on
+/// (occupied cells within 10 mm of the free space).
+pub const SENSED_FACE_MM: f64 = 10.0;
+/// Half-angle of a sensor's cone for [`sensed`], degrees (the simulated cone's rays
+/// reach ±45° with a Gaussian weight of σ 15°: beyond 30° they carry little).
+pub const SENSED_CONE_DEG: f64 = 30.0;
+/// How far a sensor senses a light-grey wood face, mm (Table I: about 10 counts at 60
+/// mm); a face of reflectivity ρ is sensed to (60 + 10)·√ρ − 10 mm, as the intensity
+/// falls with (d + 10)².
+pub const SENSED_WOOD_RANGE_MM: f64 = 60.0;
+
+/// Could the robot at `pose` tell whether world point `q` is occupied from its
+/// readings? Yes under its body (the body is there: free); else when for some sensor
+/// `q` lies within [`SENSED_CONE_DEG`] of its axis and, along the line from the sensor to
+/// `q`, no farther than the first surface plus [`SENSED_FACE_MM`] if that surface is
+/// within the sensor's range for its reflectivity (a face that gives a reading), or no
+/// farther than the wood range and the first surface (free space a silent sensor vouches for).
+pub fn sensed(world: &World, pose: Pose, q: [f64; 2]) -> bool {
+    if (q[0] - pose.x).hypot(q[1] - pose.y) <= ROBOT_RADIUS_MM {
+        return true;
+    }
+    let cos_cone = SENSED_CONE_DEG.to_radians().cos();
+    (0..N_SENSORS).any(|i| {
+        let (origin, dir) = crate::robot::khepera::sensor_in_world(pose, i);
+        let v = [q[0] - origin[0], q[1] - origin[1]];
+        let d = v[0].hypot(v[1]);
+        if d < 1e-9 {
+            return true;
+        }
+        let u = [v[0] / d, v[1] / d];
+        if u[0] * dir.cos() + u[1] * dir.sin() < cos_cone {
+            return false;
+        }
+        let reach = |refl: f64| (SENSED_WOOD_RANGE_MM + 10.0) * refl.sqrt() - 10.0;
+        match world.ray_cast(origin, u, d + SENSED_FACE_MM) {
+            Some(hit) if hit.distance_mm <= reach(hit.reflectivity) => {
+                d <= hit.distance_mm + SENSED_FACE_MM
+            }
+            Some(hit) => d <= hit.distance_mm.min(SENSED_WOOD_RANGE_MM),
+            None => d <= SENSED_WOOD_RANGE_MM,
+        }
+    })
 }
 
 /// A point uniform in the disc of radius `r` (mm): ρ = r·√u, φ uniform.
