@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod compare;
+pub mod eval;
 pub mod fuse;
 pub mod ir_table;
 pub mod ism_eval;
@@ -47,6 +48,8 @@ pub enum Command {
     LocalMaps(local_maps::Args),
     /// The paper's mapping workload on the GPU and the CPU: cell updates per second.
     Bench(bench::Args),
+    /// The map-quality suite: generated worlds × every rule × both sensor models.
+    Eval(eval::Args),
 }
 
 /// Runs the command line; returns the process exit code.
@@ -64,6 +67,7 @@ pub fn main() -> i32 {
         Command::IsmEval(a) => ism_eval::run(a),
         Command::LocalMaps(a) => local_maps::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Eval(a) => eval::run(a),
     };
     match result {
         Ok(()) => 0,

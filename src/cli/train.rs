@@ -17,6 +17,7 @@ use crate::ism::training_set::{
     self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
     TRAINING_WORLD_PATH,
 };
+use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -30,7 +31,26 @@ pub struct Args {
     /// Training positions (CSV x_mm,y_mm,kind) [default: fixtures/training_positions.csv, built in].
     #[arg(long)]
     pub positions: Option<PathBuf>,
-    /// Training targets: every sampled point (truth) or only the visible ones (visible).
+    /// Train in this many generated worlds (world i: `gridfuse world-gen --seed
+    /// GEN_SEED+i --kind GEN_KIND`) at the stops of a simulated run and at random poses,
+    /// instead of the paper's one world and 78 positions (0, the default).
+    #[arg(long, default_value_t = 0)]
+    pub gen_worlds: usize,
+    /// Base seed of the generated training worlds (kept apart from `gridfuse eval`'s
+    /// default worlds 1..N).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub gen_seed: u64,
+    /// Kind of generated training worlds.
+    #[arg(long, default_value = "mixed")]
+    pub gen_kind: WorldKind,
+    /// Generated worlds: stops of a simulated run per world used as training poses.
+    #[arg(long, default_value_t = 200)]
+    pub run_stops: usize,
+    /// Generated worlds: uniform random valid poses per world.
+    #[arg(long, default_value_t = 50)]
+    pub random_poses: usize,
+    /// Training targets: every sampled point (truth), only the visible ones (visible),
+    /// or the truth where the sensors can tell and the prior elsewhere (sensed).
     #[arg(long, default_value = "truth")]
     pub targets: TargetMode,
     /// Seed of readings, target points, initial weights and sample order.
@@ -125,6 +145,84 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
 
+    let progress = if std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(cfg.max_samples);
+        pb.set_style(
+            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let set_cfg = SetConfig {
+        seed: a.seed,
+        mode: a.targets,
+        headings: a.headings,
+        points_per_pattern: a.points_per_pattern,
+        radius_mm: ISM_RADIUS_MM,
+    };
+    let start = Instant::now();
+    let (model, outcome) = if a.gen_worlds > 0 {
+        train_generated(&a, set_cfg, &cfg, &progress)?
+    } else {
+        train_paper(&a, set_cfg, &cfg, &progress)?
+    };
+    progress.finish_and_clear();
+    let secs = start.elapsed().as_secs_f64();
+    write_results(&a, &cfg, &model, &outcome, secs)
+}
+
+fn train_generated(
+    a: &Args,
+    set_cfg: SetConfig,
+    cfg: &TrainConfig,
+    progress: &ProgressBar,
+) -> Result<(crate::ism::Model, trainer::TrainOutcome)> {
+    if a.world.is_some() || a.positions.is_some() {
+        return Err(Error::Usage(
+            "--gen-worlds trains in generated worlds: it does not go with --world or --positions"
+                .into(),
+        ));
+    }
+    let worlds = (0..a.gen_worlds)
+        .map(|i| {
+            generate(&GenConfig {
+                kind: a.gen_kind,
+                seed: a.gen_seed.wrapping_add(i as u64),
+                ..GenConfig::default()
+            })
+            .map(|g| g.world)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let sampling = training_set::PoseSampling {
+        run_stops: a.run_stops,
+        random_poses: a.random_poses,
+        seed: a.gen_seed,
+    };
+    let poses = training_set::poses_in_worlds(&worlds, &sampling)?;
+    let set = training_set::TrainingSet::build_at(&worlds, &poses, set_cfg);
+    let record = serde_json::json!({
+        "worlds": format!(
+            "generated: {} {} worlds, seeds {}..{}",
+            a.gen_worlds,
+            a.gen_kind,
+            a.gen_seed,
+            a.gen_seed.wrapping_add(a.gen_worlds as u64 - 1)
+        ),
+        "world_generator": {"kind": a.gen_kind.to_string(), "seed": a.gen_seed, "count": a.gen_worlds},
+        "run_stops_per_world": a.run_stops,
+        "random_poses_per_world": a.random_poses,
+    });
+    trainer::train_set_model(&set, record, cfg, progress)
+}
+
+fn train_paper(
+    a: &Args,
+    set_cfg: SetConfig,
+    cfg: &TrainConfig,
+    progress: &ProgressBar,
+) -> Result<(crate::ism::Model, trainer::TrainOutcome)> {
     let (world, world_label) = match &a.world {
         Some(p) => (World::load_or_builtin(Some(p))?, p.display().to_string()),
         None => (
@@ -145,34 +243,20 @@ pub fn run(a: Args) -> Result<()> {
         ),
     };
     training_set::check_positions(&world, &positions, &pos_path)?;
-
-    let set_cfg = SetConfig {
-        seed: a.seed,
-        mode: a.targets,
-        headings: a.headings,
-        points_per_pattern: a.points_per_pattern,
-        radius_mm: ISM_RADIUS_MM,
-    };
-    let progress = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(cfg.max_samples);
-        pb.set_style(
-            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
-    let start = Instant::now();
     let prov = Provenance {
         world: world_label,
         positions: pos_label,
     };
-    let (model, outcome) =
-        trainer::train_model(&world, &positions, &prov, set_cfg, &cfg, &progress)?;
-    progress.finish_and_clear();
-    let secs = start.elapsed().as_secs_f64();
+    trainer::train_model(&world, &positions, &prov, set_cfg, cfg, progress)
+}
 
+fn write_results(
+    a: &Args,
+    cfg: &TrainConfig,
+    model: &crate::ism::Model,
+    outcome: &trainer::TrainOutcome,
+    secs: f64,
+) -> Result<()> {
     model.save(&a.out)?;
     let stem = a
         .curve

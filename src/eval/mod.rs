@@ -5,4 +5,7 @@
 //! scores maps against the ground truth over many generated worlds.
 
 pub mod coverage;
+pub mod quality;
+pub mod report;
+pub mod suite;
 pub mod world_gen;
