@@ -13,6 +13,7 @@ pub mod map_args;
 pub mod simulate;
 pub mod train;
 pub mod umbmark;
+pub mod world_gen;
 pub mod world_png;
 
 /// Occupancy-grid mapping for Khepera-class robots from 8 IR proximity sensors.
@@ -33,6 +34,8 @@ pub enum Command {
     Simulate(simulate::Args),
     /// Render a world's ground truth as a PNG.
     WorldPng(world_png::Args),
+    /// Generate a valid world from a seed (room, clutter, corridor or mixed) as TOML.
+    WorldGen(world_gen::Args),
     /// The simulator's Table I: one sensor facing a flat wall at each distance (CSV).
     IrTable(ir_table::Args),
     /// Maps side by side with a table of their metrics (PNG figure + Markdown on stdout).
@@ -57,6 +60,7 @@ pub fn main() -> i32 {
         Command::Fuse(a) => fuse::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::WorldPng(a) => world_png::run(a),
+        Command::WorldGen(a) => world_gen::run(a),
         Command::IrTable(a) => ir_table::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Umbmark(a) => umbmark::run(a),

@@ -5,4 +5,5 @@
 //! scores maps against the ground truth over many generated worlds.
 
 pub mod coverage;
+pub mod reachable;
 pub mod world_gen;
