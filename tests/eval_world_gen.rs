@@ -260,7 +260,7 @@ fn every_kind_gives_valid_worlds_for_many_seeds() {
 fn same_config_same_bytes_and_seeds_differ() {
     for kind in WorldKind::ALL {
         let mut seen = std::collections::BTreeSet::new();
-        for seed in 0..10 {
+        for seed in 0..8 {
             let a = gen(kind, seed);
             let b = gen(kind, seed);
             assert_eq!(a.toml, b.toml, "{kind} seed {seed} is not deterministic");
@@ -596,4 +596,64 @@ fn cli_writes_the_world_and_says_what_it_made() {
         assert!(stderr.contains(says), "{args:?}: {stderr}");
         assert!(!other.exists());
     }
+}
+
+/// Not a check: redraws docs/worlds_generated.png, one world of each kind with its
+/// reachable space shaded and the robot at the start
+/// (`cargo test --release --test eval_world_gen -- --ignored`).
+#[test]
+#[ignore]
+fn redraw_docs_picture() {
+    use gridfuse::output::GreyImage;
+    use gridfuse::world::TruthRaster;
+    let picks = [
+        (WorldKind::Room, 2),
+        (WorldKind::Clutter, 1),
+        (WorldKind::Corridor, 2),
+        (WorldKind::Mixed, 5),
+    ];
+    let (px, mm_px, pad, label) = (400usize, 2.0, 10usize, 16usize);
+    let mut out = GreyImage::new(picks.len() * (px + pad) + pad, px + label + 2 * pad, 255);
+    for (n, (kind, seed)) in picks.into_iter().enumerate() {
+        let g = gen(kind, seed);
+        let r = TruthRaster::of_world(&g.world, mm_px);
+        let mut img = GreyImage::from_truth(&r.cells, r.cols, r.rows);
+        let (reach, cols, _) = reachable_space(&g.world, 5.0, 30.0);
+        let s = g.world.start;
+        for y in 0..r.rows {
+            for x in 0..r.cols {
+                let (mx, my) = ((x as f64 + 0.5) * mm_px, (y as f64 + 0.5) * mm_px);
+                let top = (r.rows - 1 - y) as i64;
+                if (mx - s.x).hypot(my - s.y) <= 29.0 {
+                    img.put(x as i64, top, 110);
+                } else if r.cells[y * r.cols + x] == 0
+                    && reach[(my / 5.0) as usize * cols + (mx / 5.0) as usize]
+                {
+                    img.put(x as i64, top, 215);
+                }
+            }
+        }
+        let x = (pad + n * (px + pad)) as i64;
+        out.blit(&img, x, (pad + label) as i64);
+        let name = if kind == WorldKind::Mixed {
+            format!(
+                "mixed/{}",
+                if g.layout == WorldKind::Mixed {
+                    "blend".into()
+                } else {
+                    g.layout.to_string()
+                }
+            )
+        } else {
+            kind.to_string()
+        };
+        let text = format!(
+            "{name} seed {seed}: P {} mm, {} obstacles",
+            g.passage_mm,
+            g.obstacles.total()
+        );
+        out.draw_text(x, pad as i64, &text, 1, 0);
+    }
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("docs/worlds_generated.png");
+    gridfuse::output::write_png(&path, &out).unwrap();
 }

@@ -266,7 +266,9 @@ pub(crate) struct Builder {
     bounds: Vec<[f64; 4]>,
     grid: Grid,
     facing: FacingRule,
-    /// The smallest share of clear cells among free cells an addition may leave.
+    /// The smallest share of clear cells among free cells an addition may leave. The
+    /// free cells here are all of the arena's (sealed pockets too), so the final share
+    /// over the free space connected to the start is at least this.
     pub min_share: f64,
 }
 

@@ -216,8 +216,8 @@ fn diagonal(b: &mut Builder) -> Option<Vec<Spec>> {
     let t = thickness(rng, 6.0, 16.0);
     if rng.gen_bool(0.5) {
         let len = rng.gen_range(120.0..320.0);
-        let deg = rng.gen_range(20.0..70.0) + if rng.gen_bool(0.5) { 90.0 } else { 0.0 };
-        let (s, c) = (deg as f64).to_radians().sin_cos();
+        let deg: f64 = rng.gen_range(20.0..70.0) + if rng.gen_bool(0.5) { 90.0 } else { 0.0 };
+        let (s, c) = deg.to_radians().sin_cos();
         let ex = (c * len / 2.0).abs();
         let ey = (s * len / 2.0).abs();
         let cx = uniform(rng, x0 + ex + 40.0, x1 - ex - 40.0);
@@ -269,7 +269,8 @@ fn obstacle(b: &mut Builder, sort: Sort, mode: Mode, small: bool) -> Option<Vec<
     let [x0, y0, x1, y1] = b.arena;
     let material = b.palette.pick(&mut b.rng);
     let rng = &mut b.rng;
-    // Shape first, in its own frame: half extents along and across, angle.
+    // The shape first: a box's size, a circle's radius, a short wall's length and
+    // thickness; then where it goes.
     let (size, radius, t) = match sort {
         Sort::Box => {
             let hi = if small { 120 } else { 150 };
