@@ -157,7 +157,6 @@ fn simulate_world(w: &SuiteWorld, seed: u64, cfg: &SuiteConfig) -> Result<Simula
     }
     .with_umbmark()?;
     let (log, summary) = simulate(&w.world, &IrModel::default(), &sim);
-    }
     let policy = StopPolicy {
         poses: cfg.poses,
         saturation: SaturationPolicy::Skip,
