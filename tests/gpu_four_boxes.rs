@@ -63,8 +63,14 @@ fn four_boxes_maps_equal_the_cpu_reference() {
     for rule in FusionRule::all(2.0) {
         for prior in [PriorMode::Model, PriorMode::None] {
             for clamp in [None, Some((0.12, 0.97))] {
-                let params =
-                    FusionParams::new(rule, prior, model.prior, 0.001, clamp, model.radius_mm);
+                let params = FusionParams::new(
+                    rule,
+                    prior,
+                    model.reference(),
+                    0.001,
+                    clamp,
+                    model.radius_mm,
+                );
                 let mut cpu_map = template.clone();
                 fuse_stops(&mut cpu_map, &model.network, &params, &stops);
                 let mut gpu_map = template.clone();

@@ -163,7 +163,8 @@ pub fn run(a: Args) -> Result<()> {
             Some(p) => format!("model {}", p.display()),
             None => format!("shipped model {DEFAULT_MODEL_PATH}"),
         };
-        (m.network, m.prior, m.radius_mm, name)
+        let reference = m.reference();
+        (m.network, reference, m.radius_mm, name)
     };
     let rule = a.fusion;
     let params = FusionParams::new(rule, PriorMode::Model, p0, FUSION_EPS, None, radius_mm);

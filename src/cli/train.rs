@@ -9,6 +9,8 @@ use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
+use crate::eval::calibration::{calibrate_reference, CalibrationConfig};
+use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::ism::trainer::{
     self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES, DEFAULT_MIN_SAMPLES,
 };
@@ -17,7 +19,6 @@ use crate::ism::training_set::{
     self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
     TRAINING_WORLD_PATH,
 };
-use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -49,6 +50,20 @@ pub struct Args {
     /// Generated worlds: uniform random valid poses per world.
     #[arg(long, default_value_t = 50)]
     pub random_poses: usize,
+    /// Generated worlds: random valid poses per world 29–90 mm from a surface.
+    #[arg(long, default_value_t = 100)]
+    pub near_poses: usize,
+    /// Generated worlds: share of the poses where no sensor reads anything that is kept.
+    #[arg(long, default_value_t = 0.3)]
+    pub silent_keep: f64,
+    /// Calibrate the fusion reference on this many generated worlds (seeds CALIBRATE_SEED+i,
+    /// apart from the training worlds and `gridfuse eval`'s); 0: none (the file's prior is
+    /// the reference). Default: 8 with --gen-worlds, else 0.
+    #[arg(long)]
+    pub calibrate: Option<usize>,
+    /// Base seed of the calibration worlds.
+    #[arg(long, default_value_t = 2_000_000)]
+    pub calibrate_seed: u64,
     /// Training targets: every sampled point (truth), only the visible ones (visible),
     /// or the truth where the sensors can tell and the prior elsewhere (sensed).
     #[arg(long, default_value = "truth")]
@@ -163,12 +178,35 @@ pub fn run(a: Args) -> Result<()> {
         radius_mm: ISM_RADIUS_MM,
     };
     let start = Instant::now();
-    let (model, outcome) = if a.gen_worlds > 0 {
+    let (mut model, outcome) = if a.gen_worlds > 0 {
         train_generated(&a, set_cfg, &cfg, &progress)?
     } else {
         train_paper(&a, set_cfg, &cfg, &progress)?
     };
     progress.finish_and_clear();
+    let calibrate = a.calibrate.unwrap_or(if a.gen_worlds > 0 { 8 } else { 0 });
+    if calibrate > 0 {
+        let c = calibrate_reference(
+            &model,
+            &CalibrationConfig {
+                worlds: calibrate,
+                seed: a.calibrate_seed,
+                kind: a.gen_kind,
+                ..CalibrationConfig::default()
+            },
+        )?;
+        model.fusion_reference = Some(c.reference);
+        model.trained["calibration"] = serde_json::json!({
+            "worlds": format!("generated: {calibrate} {} worlds, seeds {}..", a.gen_kind, a.calibrate_seed),
+            "objective": "mean IoU_occ + mean (accuracy - all-free accuracy), Bayes, 1000 stops, 2 mm cells",
+            "candidates": c.candidates,
+            "fusion_reference": c.reference,
+        });
+        eprintln!(
+            "calibrated the fusion reference on {calibrate} worlds: p_ref = {:.4} (prior {:.4})",
+            c.reference, model.prior
+        );
+    }
     let secs = start.elapsed().as_secs_f64();
     write_results(&a, &cfg, &model, &outcome, secs)
 }
@@ -198,6 +236,8 @@ fn train_generated(
     let sampling = training_set::PoseSampling {
         run_stops: a.run_stops,
         random_poses: a.random_poses,
+        near_poses: a.near_poses,
+        silent_keep: a.silent_keep,
         seed: a.gen_seed,
     };
     let poses = training_set::poses_in_worlds(&worlds, &sampling)?;
@@ -213,6 +253,8 @@ fn train_generated(
         "world_generator": {"kind": a.gen_kind.to_string(), "seed": a.gen_seed, "count": a.gen_worlds},
         "run_stops_per_world": a.run_stops,
         "random_poses_per_world": a.random_poses,
+        "near_poses_per_world": a.near_poses,
+        "silent_keep": a.silent_keep,
     });
     trainer::train_set_model(&set, record, cfg, progress)
 }

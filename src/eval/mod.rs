@@ -5,6 +5,7 @@
 //! scores maps against the ground truth over many generated worlds ([`quality`],
 //! [`suite`], [`report`]).
 
+pub mod calibration;
 pub mod coverage;
 pub mod quality;
 pub mod reachable;

@@ -8,12 +8,12 @@
 //! - **Per-obstacle recall**: an obstacle's *boundary cells* are the cells of the
 //!   evaluation region (its faces: occupied cells within 10 mm of the reachable free
 //!   space) whose centre lies inside that obstacle (the first one, where obstacles
-//!   overlap) and that some fused local map touched; recall is the share of them the map
-//!   calls occupied (p > 0.5). An obstacle *qualifies* for the quality floor when it is a
-//!   wall or its equivalent radius (√(area/π); a circle's radius) is at least
-//!   [`QUALIFY_RADIUS_MM`], its reflectivity is at least [`QUALIFY_REFLECTIVITY`], and
-//!   some stop's true position came within [`QUALIFY_APPROACH_MM`] of its surface
-//!   (centre to surface).
+//!   overlap) and within [`QUALIFY_APPROACH_MM`] of some stop's true position (the parts
+//!   of it the robot came near); recall is the share of them the map calls occupied
+//!   (p > 0.5). An obstacle *qualifies* for the quality floor when it is a wall or its
+//!   equivalent radius (√(area/π); a circle's radius) is at least [`QUALIFY_RADIUS_MM`],
+//!   its reflectivity is at least [`QUALIFY_REFLECTIVITY`], and it has at least
+//!   [`QUALIFY_MIN_CELLS`] such boundary cells.
 
 use serde::Serialize;
 
@@ -26,8 +26,11 @@ use crate::Result;
 pub const QUALIFY_RADIUS_MM: f64 = 15.0;
 /// Obstacles at least this bright (reflectivity, wood = 1) qualify.
 pub const QUALIFY_REFLECTIVITY: f64 = 0.3;
-/// Obstacles some stop came this close to (robot centre to surface, mm) qualify.
+/// Boundary cells this close to some stop's true position (robot centre to cell centre,
+/// mm) count for recall: the robot came near them.
 pub const QUALIFY_APPROACH_MM: f64 = 60.0;
+/// An obstacle needs this many boundary cells the robot came near to qualify.
+pub const QUALIFY_MIN_CELLS: usize = 3;
 
 /// One obstacle's recall.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -40,11 +43,11 @@ pub struct ObstacleRecall {
     pub reflectivity: f64,
     /// Closest approach of a stop's true position to its surface, mm.
     pub nearest_stop_mm: f64,
-    /// Observed boundary cells.
+    /// Boundary cells within [`QUALIFY_APPROACH_MM`] of some stop.
     pub boundary_cells: usize,
     /// Of those, called occupied.
     pub found_cells: usize,
-    /// found / boundary (`None` without observed boundary cells).
+    /// found / boundary (`None` without such boundary cells).
     pub recall: Option<f64>,
     /// Does it count for the quality floor (see the module docs)?
     pub qualifies: bool,
@@ -108,6 +111,28 @@ pub fn obstacle_ids(world: &World, g: &Grid) -> Vec<u32> {
     ids
 }
 
+/// Cells whose centre lies within `radius_mm` of some position.
+pub fn near_mask(g: &Grid, positions: &[Pose], radius_mm: f64) -> Vec<bool> {
+    let mut m = vec![false; g.cols * g.rows];
+    let span = |c: f64, o: f64, n: usize| {
+        let lo = (((c - radius_mm - o) / g.cell_mm).floor().max(0.0) as usize).min(n);
+        let hi = (((c + radius_mm - o) / g.cell_mm).ceil().max(0.0) as usize).min(n);
+        lo..hi
+    };
+    for p in positions {
+        for row in span(p.y, g.origin_mm[1], g.rows) {
+            let y = g.origin_mm[1] + (row as f64 + 0.5) * g.cell_mm;
+            for col in span(p.x, g.origin_mm[0], g.cols) {
+                let x = g.origin_mm[0] + (col as f64 + 0.5) * g.cell_mm;
+                if (x - p.x).hypot(y - p.y) <= radius_mm {
+                    m[row * g.cols + col] = true;
+                }
+            }
+        }
+    }
+    m
+}
+
 /// Equivalent radius √(area/π) of a shape, mm.
 pub fn equivalent_radius_mm(kind: &ShapeKind) -> f64 {
     match *kind {
@@ -142,12 +167,13 @@ pub fn score_map(
         .then(|| metrics.observed_free_cells as f64 / metrics.observed_cells as f64);
 
     let ids = obstacle_ids(world, grid);
+    let near = near_mask(grid, stop_positions, QUALIFY_APPROACH_MM);
     let n = world.shapes.len();
     let mut boundary = vec![0usize; n];
     let mut found = vec![0usize; n];
     for i in 0..probs.len() {
         let k = ids[i];
-        if k != u32::MAX && region[i] && observed[i] {
+        if k != u32::MAX && region[i] && near[i] {
             boundary[k as usize] += 1;
             if probs[i] > 0.5 {
                 found[k as usize] += 1;
@@ -175,7 +201,7 @@ pub fn score_map(
                 recall: (boundary[k] > 0).then(|| found[k] as f64 / boundary[k] as f64),
                 qualifies: radius_mm.is_none_or(|r| r >= QUALIFY_RADIUS_MM)
                     && s.reflectivity >= QUALIFY_REFLECTIVITY
-                    && nearest_stop_mm <= QUALIFY_APPROACH_MM,
+                    && boundary[k] >= QUALIFY_MIN_CELLS,
             }
         })
         .collect();

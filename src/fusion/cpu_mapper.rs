@@ -157,7 +157,11 @@ pub fn fuse_stops_multi<M: LocalModel + ?Sized>(
     params: &[FusionParams],
     stops: &[MapStop],
 ) {
-    assert_eq!(maps.len(), params.len(), "fuse_stops_multi: one rule per map");
+    assert_eq!(
+        maps.len(),
+        params.len(),
+        "fuse_stops_multi: one rule per map"
+    );
     let Some((first, rest)) = maps.split_first_mut() else {
         return;
     };

@@ -20,7 +20,7 @@
 //! let model = gridfuse::ism::Model::default_model();
 //! let ctx = GpuContext::new(true)?; // Error::NoAdapter when there is no GPU
 //! let mut gpu = GpuMapper::new(&ctx)?;
-//! let params = FusionParams::new(FusionRule::Bayes, PriorMode::Model, model.prior, 1e-3, None, model.radius_mm);
+//! let params = FusionParams::new(FusionRule::Bayes, PriorMode::Model, model.reference(), 1e-3, None, model.radius_mm);
 //! let mut map = GlobalMap::new(800, 800, 1.0, [0.0, 0.0]);
 //! let stops = []; // the run's MapStops, in log order
 //! gpu.fuse(&mut map, &model.network, &params, &stops)?;

@@ -6,8 +6,10 @@
 //! sensor i to a perpendicular light-grey wood wall that reads s_i on average. Then, for
 //! a robot-frame point at distance d from sensor i and within the sensor's cone
 //! (± [`AnalyticParams::cone_half_deg`] of its axis):
-//! - d < r_i − band/2: free evidence;
-//! - |d − r_i| ≤ band/2: occupied evidence;
+//! - d < r_i − front: free evidence;
+//! - r_i − front ≤ d ≤ r_i + back: occupied evidence (the face and the first
+//!   [`AnalyticParams::band_back_mm`] of the obstacle behind it: what the map is scored
+//!   on, and where a range that came out short still finds the surface);
 //! - beyond: nothing (the prior).
 //!
 //! A reading at or below [`AnalyticParams::floor_counts`] detects nothing: the cone is
@@ -33,8 +35,11 @@ pub struct AnalyticParams {
     pub p_occupied: f32,
     /// The prior: the output where no sensor says anything (default 0.5).
     pub prior: f32,
-    /// Width of the occupied band around the range, mm (default 10).
-    pub band_mm: f32,
+    /// How far in front of the range the occupied band starts, mm (default 2: about the
+    /// range's noise where the curve is steep).
+    pub band_front_mm: f32,
+    /// How far behind the range the occupied band reaches, mm (default 10).
+    pub band_back_mm: f32,
     /// Half-angle of a sensor's cone, degrees (default 20: where the simulated cone's
     /// ray weight falls to about 0.4).
     pub cone_half_deg: f32,
@@ -48,7 +53,8 @@ impl Default for AnalyticParams {
             p_free: 0.3,
             p_occupied: 0.7,
             prior: 0.5,
-            band_mm: 10.0,
+            band_front_mm: 2.0,
+            band_back_mm: 10.0,
             cone_half_deg: 20.0,
             floor_counts: 5.0,
         }
@@ -159,7 +165,6 @@ impl LocalModel for AnalyticIsm {
         let l_free = logit(p.p_free) - l_prior;
         let l_occ = logit(p.p_occupied) - l_prior;
         let cos_half = p.cone_half_deg.to_radians().cos();
-        let half_band = 0.5 * p.band_mm;
         let mut l = l_prior;
         for i in 0..N_SENSORS {
             let (pos, dir) = self.mounts[i];
@@ -170,9 +175,9 @@ impl LocalModel for AnalyticIsm {
             }
             let r = stop.range_mm[i];
             if stop.detected[i] {
-                if d < r - half_band {
+                if d < r - p.band_front_mm {
                     l += l_free;
-                } else if d <= r + half_band {
+                } else if d <= r + p.band_back_mm {
                     l += l_occ;
                 }
             } else if d < r {
@@ -211,8 +216,16 @@ mod tests {
         s[3] = ir.response_curve(3, 30.0) as f32;
         let st = a.prepare(&s);
         let front = |x: f32| a.eval(&st, x, 0.0, 85.0);
-        assert!(front(50.0) < 0.5, "free in front of the wall: {}", front(50.0));
+        assert!(
+            front(50.0) < 0.5,
+            "free in front of the wall: {}",
+            front(50.0)
+        );
         assert!(front(29.0 + 30.0) > 0.5, "occupied at the wall");
+        assert!(
+            front(29.0 + 30.0 + 8.0) > 0.5,
+            "the face's first 10 mm: occupied"
+        );
         assert!((front(80.0) - 0.5).abs() < 1e-6, "unknown behind it");
         assert!(a.eval(&st, 0.0, 10.0, 85.0) < 0.5, "under the body: free");
     }

@@ -40,6 +40,13 @@ pub struct Model {
     pub radius_mm: f32,
     /// The network's prior p0: the occupied share of its training targets (DESIGN §6–7).
     pub prior: f32,
+    /// The fusion reference p_ref (optional key `fusion_reference`): the output that
+    /// changes nothing when fused with `--prior model` (each update adds
+    /// J(p) − J(p_ref)). Absent: the prior. A network's views of one place are not
+    /// independent, so Bayes with p_ref = p0 over-counts evidence of "occupied" in the
+    /// blur in front of every face; `gridfuse train --calibrate N` picks the p_ref that
+    /// maps its calibration worlds best.
+    pub fusion_reference: Option<f32>,
     /// How it was trained (seed, world, target mode, patterns, MSE, …): a JSON object,
     /// kept as read.
     pub trained: Value,
@@ -128,6 +135,21 @@ impl Model {
             ));
         }
 
+        let fusion_reference = match obj.get("fusion_reference") {
+            None => None,
+            Some(v) => {
+                let r = p.number(v, "fusion_reference", "fusion_reference")?;
+                if !(r > 0.0 && r < 1.0) {
+                    return Err(p.err(
+                        "fusion_reference",
+                        "fusion_reference",
+                        format!("the fusion reference is a probability strictly between 0 and 1, got {r}"),
+                    ));
+                }
+                Some(r)
+            }
+        };
+
         let w1_rows = p.array(
             p.field(obj, "w1")?,
             "w1",
@@ -163,6 +185,7 @@ impl Model {
             network: Network { w1, b1, w2, b2 },
             radius_mm,
             prior,
+            fusion_reference,
             trained,
         })
     }
@@ -197,6 +220,13 @@ impl Model {
                 self.prior
             ));
         }
+        if let Some(r) = self.fusion_reference {
+            if !(r > 0.0 && r < 1.0) {
+                return Err(format!(
+                    "fusion_reference is {r}: must be strictly between 0 and 1"
+                ));
+            }
+        }
         if !self.trained.is_object() {
             return Err("trained must be a JSON object".into());
         }
@@ -215,6 +245,9 @@ impl Model {
         s.push_str(&format!("  \"radius_mm\": {},\n", num(self.radius_mm)));
         s.push_str(&format!("  \"hidden\": {ISM_HIDDEN},\n"));
         s.push_str(&format!("  \"prior\": {},\n", num(self.prior)));
+        if let Some(r) = self.fusion_reference {
+            s.push_str(&format!("  \"fusion_reference\": {},\n", num(r)));
+        }
         s.push_str("  \"w1\": [\n");
         for (j, row) in n.w1.iter().enumerate() {
             let comma = if j + 1 < ISM_HIDDEN { "," } else { "" };
@@ -237,6 +270,12 @@ impl Model {
             .to_json()
             .map_err(|m| Error::invalid(path, format!("refusing to save an invalid model: {m}")))?;
         atomic::write_bytes(path, text.as_bytes())
+    }
+
+    /// The p_ref an update is measured against with `--prior model`: the fusion
+    /// reference when the file has one, else the prior.
+    pub fn reference(&self) -> f32 {
+        self.fusion_reference.unwrap_or(self.prior)
     }
 
     /// The target mode recorded in the training record (`trained.targets`), if any.

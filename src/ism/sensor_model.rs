@@ -65,7 +65,9 @@ impl FromStr for IsmKind {
         match s {
             "network" => Ok(IsmKind::Network),
             "analytic" => Ok(IsmKind::Analytic),
-            o => Err(format!("unknown inverse sensor model {o:?} (network, analytic)")),
+            o => Err(format!(
+                "unknown inverse sensor model {o:?} (network, analytic)"
+            )),
         }
     }
 }
@@ -80,10 +82,11 @@ pub enum SensorModel {
 }
 
 impl SensorModel {
-    /// The prior p0 an update is measured against (an output of p0 changes nothing).
+    /// The reference an update is measured against with `--prior model` (an output
+    /// equal to it changes nothing): a network's fusion reference, else its prior.
     pub fn prior(&self) -> f32 {
         match self {
-            SensorModel::Learned(m) => m.prior,
+            SensorModel::Learned(m) => m.reference(),
             SensorModel::Analytic(a) => a.params.prior,
         }
     }

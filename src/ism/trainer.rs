@@ -356,6 +356,7 @@ pub fn train_set_model(
         network: out.network.clone(),
         radius_mm: set_cfg.radius_mm,
         prior: prior as f32,
+        fusion_reference: None,
         trained,
     };
     Ok((model, out))

@@ -96,7 +96,9 @@ impl FromStr for TargetMode {
             "truth" => Ok(TargetMode::Truth),
             "visible" => Ok(TargetMode::Visible),
             "sensed" => Ok(TargetMode::Sensed),
-            _ => Err(format!("unknown target mode {s:?} (truth, visible, sensed)")),
+            _ => Err(format!(
+                "unknown target mode {s:?} (truth, visible, sensed)"
+            )),
         }
     }
 }
@@ -561,6 +563,13 @@ pub struct PoseSampling {
     pub run_stops: usize,
     /// Random valid poses per world.
     pub random_poses: usize,
+    /// Random valid poses per world whose centre lies 29–90 mm from a surface (the
+    /// distances at which the sensors see something).
+    pub near_poses: usize,
+    /// Share of the run's and the random poses where no sensor would read anything
+    /// (every noise-free reading ≤ 5 counts) that is kept: such poses teach only "the
+    /// sensed cones are free", and too many of them drown the rest (0..=1).
+    pub silent_keep: f64,
     /// Seed of the runs (world i: seed + i) and of the random poses.
     pub seed: u64,
 }
@@ -569,9 +578,17 @@ pub struct PoseSampling {
 /// stops then the random poses; each tagged with its world's index.
 pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, Pose)>> {
     use crate::robot::simulator::{simulate, SimConfig};
-    let mut out = Vec::with_capacity(worlds.len() * (s.run_stops + s.random_poses));
+    let ir = IrModel::default();
+    let mut out = Vec::with_capacity(worlds.len() * (s.run_stops + s.random_poses + s.near_poses));
     for (i, world) in worlds.iter().enumerate() {
         let seed = s.seed.wrapping_add(i as u64);
+        let mut keep_rng = ChaCha8Rng::seed_from_u64(seed);
+        keep_rng.set_stream(7);
+        let mut keep = |p: &Pose| {
+            let silent = ir.expected_all(world, *p).iter().all(|&m| m <= 5.0);
+            !silent || keep_rng.gen::<f64>() < s.silent_keep
+        };
+        let mut picked = Vec::new();
         if s.run_stops > 0 {
             let cfg = SimConfig {
                 stops: s.run_stops,
@@ -579,26 +596,35 @@ pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, P
                 ..SimConfig::default()
             };
             let (log, _) = simulate(world, &IrModel::default(), &cfg);
-            out.extend(
-                log.stops
-                    .iter()
-                    .filter_map(|st| st.true_pose)
-                    .map(|p| (i as u32, p)),
-            );
+            picked.extend(log.stops.iter().filter_map(|st| st.true_pose));
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         rng.set_stream(6);
+        let none = || {
+            Error::Usage(format!(
+                "no valid robot pose found in training world {:?}",
+                world.name
+            ))
+        };
         for _ in 0..s.random_poses {
-            let p = crate::ism::evaluate::random_valid_pose(world, &mut rng, 10_000).ok_or_else(
-                || {
-                    Error::Usage(format!(
-                        "no valid robot pose found in training world {:?}",
-                        world.name
-                    ))
-                },
-            )?;
-            out.push((i as u32, p));
+            let p = crate::ism::evaluate::random_valid_pose(world, &mut rng, 10_000)
+                .ok_or_else(none)?;
+            picked.push(p);
         }
+        picked.retain(|p| keep(p));
+        let mut near = 0;
+        for _ in 0..s.near_poses.saturating_mul(1000) {
+            if near == s.near_poses {
+                break;
+            }
+            let p = crate::ism::evaluate::random_valid_pose(world, &mut rng, 10_000)
+                .ok_or_else(none)?;
+            if nearest_surface_mm(world, p.x, p.y) <= 90.0 {
+                picked.push(p);
+                near += 1;
+            }
+        }
+        out.extend(picked.into_iter().map(|p| (i as u32, p)));
     }
     Ok(out)
 }
