@@ -248,6 +248,16 @@ fn unknown_format_bad_radius_and_prior_are_clear_errors() {
         "strictly between 0 and 1",
     );
     assert_err(
+        &edited(|v| v["fusion_reference"] = 1.0.into()),
+        "fusion_reference",
+        "strictly between 0 and 1",
+    );
+    assert_err(
+        &edited(|v| v["fusion_reference"] = "high".into()),
+        "fusion_reference",
+        "",
+    );
+    assert_err(
         &edited(|v| v["trained"] = "yesterday".into()),
         "trained",
         "expected an object",

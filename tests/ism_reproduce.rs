@@ -1,6 +1,6 @@
-//! Retraining with the default settings and seed reproduces the shipped model
-//! (fixtures/ism_12_10_1.json) bit for bit — the same file as
-//! `gridfuse train --targets <its mode> --out m.json` writes.
+//! Retraining with the paper's setup, the default settings and seed reproduces the
+//! shipped paper model (fixtures/ism_paper.json, `builtin:paper`) bit for bit — the same
+//! file as `gridfuse train --targets <its mode> --out m.json` writes.
 
 use gridfuse::ism::model_file::Model;
 use gridfuse::ism::trainer::{train_model, Provenance, TrainConfig};
@@ -10,8 +10,8 @@ use gridfuse::ism::training_set::{
 use indicatif::ProgressBar;
 
 #[test]
-fn retraining_with_the_default_seed_reproduces_the_shipped_model_bit_for_bit() {
-    let shipped = Model::default_model();
+fn retraining_the_paper_setup_reproduces_the_paper_model_bit_for_bit() {
+    let shipped = Model::builtin("paper").unwrap();
     let mode: TargetMode = shipped
         .target_mode()
         .expect("trained.targets")

@@ -13,7 +13,7 @@ use crate::Result;
 /// Evaluates a model at N random poses × random headings × points in the disc.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Model file [default: the shipped fixtures/ism_12_10_1.json].
+    /// Model file, or builtin:default / builtin:paper [default: the shipped fixtures/ism_12_10_1.json].
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// The world to evaluate in (TOML).

@@ -17,7 +17,7 @@ use crate::{Error, Result};
 /// Draws local maps of the inverse sensor model.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Model file [default: the shipped fixtures/ism_12_10_1.json].
+    /// Model file, or builtin:default / builtin:paper [default: the shipped fixtures/ism_12_10_1.json].
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// World for Fig. 7 (TOML); not needed with --sensors.

@@ -62,7 +62,7 @@ pub struct MapArgs {
     /// analytic (the classical baseline from the calibration curve; CPU only).
     #[arg(long, default_value = "network")]
     pub ism: IsmKind,
-    /// Network model file (default: the shipped fixtures/ism_12_10_1.json).
+    /// Network model file, or builtin:default / builtin:paper (default: the shipped fixtures/ism_12_10_1.json, trained in generated worlds; builtin:paper is the paper-setup model).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Cell edge, mm.

@@ -25,10 +25,20 @@ use crate::{Error, Result};
 
 /// The `format` string this build reads and writes.
 pub const FORMAT: &str = "gridfuse-ism/1";
-/// Where the shipped default model lives in the repository.
+/// Where the shipped default model lives in the repository (trained in generated
+/// worlds; `builtin:default`).
 pub const DEFAULT_MODEL_PATH: &str = "fixtures/ism_12_10_1.json";
 /// The shipped default model, embedded so that every command has it without a file.
 const DEFAULT_MODEL_JSON: &str = include_str!("../../fixtures/ism_12_10_1.json");
+/// Where the paper-setup model lives (trained as paper §V: one world, 78 positions ×
+/// 72 headings; `builtin:paper`), for the paper's figures.
+pub const PAPER_MODEL_PATH: &str = "fixtures/ism_paper.json";
+const PAPER_MODEL_JSON: &str = include_str!("../../fixtures/ism_paper.json");
+/// The built-in models by name, for `--model builtin:NAME`.
+pub const BUILTIN_MODELS: [(&str, &str, &str); 2] = [
+    ("default", DEFAULT_MODEL_PATH, DEFAULT_MODEL_JSON),
+    ("paper", PAPER_MODEL_PATH, PAPER_MODEL_JSON),
+];
 
 /// A trained inverse sensor model: the network, the radius its features are scaled by,
 /// its prior and its training record.
@@ -60,10 +70,29 @@ impl Model {
             .expect("the embedded default model fixtures/ism_12_10_1.json is valid")
     }
 
-    /// The model at `path`, or the default model when `path` is `None`.
+    /// A built-in model by name: `default` (trained in generated worlds) or `paper` (the
+    /// paper's training setup).
+    pub fn builtin(name: &str) -> Result<Model> {
+        let (_, path, text) = BUILTIN_MODELS
+            .iter()
+            .find(|(n, _, _)| *n == name)
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "no built-in model {name:?} (built in: {})",
+                    BUILTIN_MODELS.map(|(n, _, _)| n).join(", ")
+                ))
+            })?;
+        Model::parse(text, Path::new(path))
+    }
+
+    /// The model at `path` (`builtin:NAME` for a built-in one), or the default model when
+    /// `path` is `None`.
     pub fn load_or_default(path: Option<&Path>) -> Result<Model> {
         match path {
-            Some(p) => Model::load(p),
+            Some(p) => match p.to_str().and_then(|s| s.strip_prefix("builtin:")) {
+                Some(name) => Model::builtin(name),
+                None => Model::load(p),
+            },
             None => Ok(Model::default_model()),
         }
     }

@@ -1,0 +1,78 @@
+//! The map-quality suite on a small set of generated worlds (N = 3, seeds 1..3, 1 mm
+//! cells, 1000 stops, odometry poses): the quality floor the shipped model holds there,
+//! the learned model against the analytic baseline, and the report's shape.
+
+use gridfuse::eval::report::{aggregate, summary_table, world_table, Floor};
+use gridfuse::eval::suite::{run_suite, SuiteConfig, SuiteModel, SuiteWorld};
+use gridfuse::eval::world_gen::{generate, GenConfig, WorldKind};
+use gridfuse::ism::analytic::AnalyticIsm;
+use gridfuse::ism::{Model, SensorModel};
+use gridfuse::pipeline::Backend;
+
+fn suite() -> gridfuse::eval::suite::SuiteReport {
+    let worlds: Vec<SuiteWorld> = (1..=3)
+        .map(|seed| {
+            let g = generate(&GenConfig {
+                kind: WorldKind::Mixed,
+                seed,
+                ..GenConfig::default()
+            })
+            .unwrap();
+            SuiteWorld {
+                name: format!("gen-{seed}"),
+                kind: g.layout.to_string(),
+                world: g.world,
+                min_passage_mm: Some(g.min_passage_mm),
+            }
+        })
+        .collect();
+    let models = vec![
+        SuiteModel {
+            name: "network".into(),
+            model: SensorModel::Learned(Model::default_model()),
+        },
+        SuiteModel {
+            name: "analytic".into(),
+            model: SensorModel::Analytic(AnalyticIsm::default_model()),
+        },
+    ];
+    run_suite(
+        &worlds,
+        &models,
+        &SuiteConfig::default(),
+        &mut Backend::Cpu,
+        &|| {},
+    )
+    .unwrap()
+}
+
+#[test]
+fn the_small_suite_holds_its_floor() {
+    let r = suite();
+    assert_eq!(r.worlds.len(), 3);
+    for w in &r.worlds {
+        assert_eq!(w.maps.len(), 2 * 4, "{}: two models × four rules", w.name);
+        for m in &w.maps {
+            let q = &m.quality;
+            let acc = q.metrics.accuracy.unwrap();
+            assert!((0.0..=1.0).contains(&acc));
+            assert!(q.all_free_accuracy.unwrap() > 0.5);
+            assert!(q.metrics.coverage > 0.5, "{} map coverage", w.name);
+        }
+    }
+    eprintln!("{}", world_table(&r, "network", "bayes"));
+    eprintln!("{}", summary_table(&r, &Floor::default()));
+    let net = aggregate(&r, "network", "bayes", &Floor::default());
+    let ana = aggregate(&r, "analytic", "bayes", &Floor::default());
+    // What the shipped model holds on these worlds (README: the full suite, N = 20, and
+    // where it falls short of the floor): it beats the all-free map on every world,
+    // and its occupied class is found.
+    assert!(
+        net.min_accuracy_margin > 0.0,
+        "accuracy margin over the all-free map: {}",
+        net.min_accuracy_margin
+    );
+    assert!(net.mean_iou >= 0.40, "mean IoU {}", net.mean_iou);
+    assert!(net.min_iou >= 0.30, "min IoU {}", net.min_iou);
+    assert!(ana.mean_iou > 0.2, "the analytic baseline maps too: {}", ana.mean_iou);
+}
