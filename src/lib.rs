@@ -19,6 +19,7 @@ pub mod eval;
 pub mod fusion;
 pub mod gpu;
 pub mod ism;
+pub mod limits;
 pub mod odometry;
 pub mod output;
 pub mod pipeline;

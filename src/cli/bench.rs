@@ -23,6 +23,7 @@ use crate::gpu::layout::{TILE_H, TILE_W};
 use crate::gpu::{GpuContext, GpuMapper};
 use crate::ism::model_file::DEFAULT_MODEL_PATH;
 use crate::ism::{Model, Network};
+use crate::limits;
 use crate::{Error, Result};
 
 /// Benchmark the GPU mapper against the CPU reference on the paper's workload.
@@ -61,7 +62,13 @@ pub struct Args {
     /// Fail when no GPU adapter exists (default: benchmark the CPU path alone, GPU fields null).
     #[arg(long)]
     pub require_gpu: bool,
+    #[command(flatten)]
+    pub memory: crate::limits::MemoryArg,
 }
+
+/// Bytes per map cell the benchmark holds: the start map, the CPU and GPU results and
+/// the copies being fused (f32 each), both probability maps, the GPU's buffers.
+const BENCH_BYTES_PER_CELL: u64 = 40;
 
 /// Parses `COLSxROWS` (e.g. `800x800`) into positive cell counts.
 pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
@@ -149,7 +156,35 @@ pub fn run(a: Args) -> Result<()> {
     if a.stops == 0 {
         return Err(Error::Usage("--stops 0: nothing to measure".into()));
     }
+    if a.runs == 0 {
+        return Err(Error::Usage(
+            "--runs 0: at least one timed run is needed".into(),
+        ));
+    }
+    limits::check_count("--runs", a.runs as u64, limits::MAX_BENCH_RUNS as u64)?;
+    limits::check_count("--stops", a.stops as u64, limits::MAX_STOPS)?;
     let (cols, rows) = a.size;
+    limits::check_map_cells(&format!("--size {cols}x{rows}"), cols, rows)?;
+    let est = limits::BASE_BYTES
+        .saturating_add(limits::bytes(&[limits::cells(cols, rows), BENCH_BYTES_PER_CELL]))
+        .saturating_add(limits::bytes(&[
+            a.stops as u64,
+            std::mem::size_of::<MapStop>() as u64,
+        ]));
+    a.memory.budget().check(
+        &format!("--size {cols}x{rows} --stops {}", a.stops),
+        est,
+        "use a smaller --size or fewer --stops",
+    )?;
+    let w_mm = cols as f64 * a.cell_mm as f64;
+    let h_mm = rows as f64 * a.cell_mm as f64;
+    if w_mm.max(h_mm) > limits::MAX_COORD_MM {
+        return Err(Error::Usage(format!(
+            "--size {cols}x{rows} at --cell-mm {} spans {w_mm} x {h_mm} mm, beyond the limit of {} mm",
+            a.cell_mm,
+            limits::MAX_COORD_MM
+        )));
+    }
     let (net, p0, radius_mm, network) = if a.random_network {
         (
             random_network(a.seed),
@@ -193,18 +228,27 @@ pub fn run(a: Args) -> Result<()> {
         Ok(ctx) => {
             let adapter = ctx.adapter_description();
             let mut gpu = GpuMapper::new(&ctx)?;
-            // Warm-up: the driver compiles the kernel, the buffers grow to size.
-            let stats = gpu.fuse(&mut start.clone(), &net, &params, &stops)?;
-            let (gpu_s, gpu_map) = best_of(a.runs, &start, |m| {
-                gpu.fuse(m, &net, &params, &stops).map(|_| ())
-            })?;
-            let (pg, pc) = (gpu_map.probabilities(rule), cpu_map.probabilities(rule));
-            let max_dp = pg
-                .iter()
-                .zip(&pc)
-                .map(|(g, c)| (g - c).abs())
-                .fold(0.0f32, f32::max);
-            Some((adapter, stats, gpu_s, max_dp))
+            match gpu.fits(cols, rows) {
+                Err(why) if a.require_gpu => return Err(Error::Usage(why)),
+                Err(why) => {
+                    eprintln!("gridfuse: notice: {why}; benchmarking the CPU path only");
+                    None
+                }
+                Ok(()) => {
+                    // Warm-up: the driver compiles the kernel, the buffers grow to size.
+                    let stats = gpu.fuse(&mut start.clone(), &net, &params, &stops)?;
+                    let (gpu_s, gpu_map) = best_of(a.runs, &start, |m| {
+                        gpu.fuse(m, &net, &params, &stops).map(|_| ())
+                    })?;
+                    let (pg, pc) = (gpu_map.probabilities(rule), cpu_map.probabilities(rule));
+                    let max_dp = pg
+                        .iter()
+                        .zip(&pc)
+                        .map(|(g, c)| (g - c).abs())
+                        .fold(0.0f32, f32::max);
+                    Some((adapter, stats, gpu_s, max_dp))
+                }
+            }
         }
         Err(e) if a.require_gpu => return Err(e),
         Err(e) => {

@@ -14,6 +14,7 @@ use serde_json::Value;
 
 use crate::output::figure::{self, Panel, Table};
 use crate::output::grey::GreyImage;
+use crate::limits;
 use crate::output::png;
 use crate::{Error, Result};
 
@@ -48,9 +49,12 @@ pub struct Args {
     /// The figure to write (PNG; written atomically).
     #[arg(long)]
     pub out: PathBuf,
-    /// Size of a font pixel in the figure, image pixels (default: 1 per 200 map pixels, 1–4).
+    /// Size of a font pixel in the figure, image pixels (default: 1 per 200 map pixels, 1–4;
+    /// at most 16).
     #[arg(long)]
     pub text_scale: Option<usize>,
+    #[command(flatten)]
+    pub memory: crate::limits::MemoryArg,
 }
 
 /// One folder's map and metrics, ready to show.
@@ -69,9 +73,65 @@ pub fn run(a: Args) -> Result<()> {
     if a.text_scale == Some(0) {
         return Err(Error::Usage("--text-scale must be at least 1".into()));
     }
+    if let Some(s) = a.text_scale {
+        limits::check_count("--text-scale", s as u64, limits::MAX_TEXT_SCALE as u64)?;
+    }
+    let inputs: Vec<PathBuf> = a
+        .dirs
+        .iter()
+        .flat_map(|d| [d.join(MAP_PNG), d.join(METRICS_JSON)])
+        .collect();
+    let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    crate::output::check_not_input("--out", &a.out, &refs)?;
+    crate::output::check_file_target(&a.out)?;
+    check_memory(&a.dirs, a.text_scale, a.memory.budget())?;
     let markdown = compare(&a.dirs, &a.out, a.text_scale)?;
     print!("{markdown}");
     Ok(())
+}
+
+/// Refuses a figure whose estimated memory (each map decoded, kept, and the figure
+/// with its PNG encoding) exceeds the budget, before decoding anything.
+pub fn check_memory(
+    dirs: &[PathBuf],
+    text_scale: Option<usize>,
+    budget: limits::MemoryBudget,
+) -> Result<()> {
+    let mut dims = Vec::new();
+    let mut labels = Vec::new();
+    for d in dirs {
+        let p = d.join(MAP_PNG);
+        if !p.is_file() {
+            // load_entry names what is missing.
+            return Ok(());
+        }
+        dims.push(png::read_png_size(&p)?);
+        labels.push(folder_name(d));
+    }
+    let with_labels: Vec<(usize, usize, &str)> = dims
+        .iter()
+        .zip(&labels)
+        .map(|(&(w, h), l)| (w, h, l.as_str()))
+        .collect();
+    // Room for a table of up to 64 rows of 32 characters.
+    let table = Table {
+        row_labels: vec!["x".repeat(32); 64],
+        cells: vec![vec!["x".repeat(32); 64]; dims.len()],
+    };
+    let (fw, fh) = figure::figure_size(&with_labels, Some(&table), text_scale);
+    let px: Vec<u64> = dims.iter().map(|&(w, h)| limits::cells(w, h)).collect();
+    let decode = px.iter().copied().max().unwrap_or(0).saturating_mul(10);
+    let kept = px.iter().fold(0u64, |a, &p| a.saturating_add(p.saturating_mul(2)));
+    let fig = limits::bytes(&[limits::cells(fw, fh), 3]);
+    let est = limits::BASE_BYTES
+        .saturating_add(decode)
+        .saturating_add(kept)
+        .saturating_add(fig);
+    let what = match text_scale {
+        Some(s) => format!("a {fw}x{fh} figure of {} maps (--text-scale {s})", dims.len()),
+        None => format!("a {fw}x{fh} figure of {} maps", dims.len()),
+    };
+    budget.check(&what, est, "compare fewer or smaller maps")
 }
 
 /// Loads every folder, writes the figure to `out` and returns the Markdown table.
@@ -125,7 +185,7 @@ pub fn load_entry(dir: &Path) -> Result<MapEntry> {
         }
     }
     let image = png::read_png(&png_path)?;
-    let text = fs::read_to_string(&json_path).map_err(|e| Error::io(&json_path, e))?;
+    let text = limits::read_text_file(&json_path)?;
     let value: Value = serde_json::from_str(&text)
         .map_err(|e| Error::parse(&json_path, e.line(), "", e.to_string()))?;
     let Value::Object(map) = value else {

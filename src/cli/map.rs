@@ -6,6 +6,8 @@ use clap::Args as ClapArgs;
 
 use crate::cli::map_args::MapArgs;
 use crate::cli::simulate::{summary_line, RunArgs};
+use crate::limits;
+use crate::output::{check_not_input, AtomicDir};
 use crate::pipeline::map_job::{metrics_markdown, select_stops, write_outputs, RunInfo};
 use crate::pipeline::{Backend, MapJob};
 use crate::robot::simulator::simulate;
@@ -38,6 +40,20 @@ pub fn map_log(
     backend: &mut Backend,
     out: &Path,
 ) -> Result<()> {
+    map_log_bytes(log, log_file, None, world, m, backend, out)
+}
+
+/// [`map_log`] with the exact bytes the log was read from (copied into the output as
+/// `run.jsonl`, so that a pipe or standard input works like a file).
+pub fn map_log_bytes(
+    log: &RunLog,
+    log_file: Option<&Path>,
+    log_bytes: Option<&[u8]>,
+    world: Option<&World>,
+    m: &MapArgs,
+    backend: &mut Backend,
+    out: &Path,
+) -> Result<()> {
     let model = m.load_model()?;
     let options = m.options(world)?;
     let selected = select_stops(
@@ -63,6 +79,7 @@ pub fn map_log(
     let secs = t0.elapsed().as_secs_f64();
     let info = RunInfo {
         log_file,
+        log_bytes,
         log,
         selected: &selected,
         backend: backend.describe(),
@@ -95,10 +112,27 @@ pub fn map_log(
 
 pub fn run(a: Args) -> Result<()> {
     let world = World::load_or_builtin(a.run.world.as_deref())?;
-    // Check the mapping options before spending time on the simulation.
-    a.map.options(Some(&world))?;
+    // Check the mapping options, the limits and the output before spending time on
+    // the simulation (or opening a GPU).
+    let options = a.map.options(Some(&world))?;
+    limits::check_run(a.run.stops, a.run.steps_per_stop)?;
+    a.map.check_memory(
+        &options,
+        true,
+        limits::simulation_bytes(a.run.stops, a.run.steps_per_stop),
+    )?;
     a.map.load_model()?;
-    let mut backend = Backend::open(a.map.backend, a.map.verbose)?;
+    let inputs: Vec<&Path> = [
+        a.run.world.as_deref(),
+        a.map.model.as_deref(),
+        a.run.calibration.as_deref(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    check_not_input("--out", &a.out, &inputs)?;
+    AtomicDir::check_target(&a.out)?;
+    let mut backend = Backend::open_for(a.map.backend, a.map.verbose, options.cols, options.rows)?;
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
     println!("{}", summary_line(&world, &summary));

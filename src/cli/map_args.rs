@@ -6,6 +6,7 @@ use clap::Args as ClapArgs;
 
 use crate::fusion::{FusionRule, PriorMode};
 use crate::ism::model_file::Model;
+use crate::limits::{self, MemoryArg};
 use crate::pipeline::{BackendChoice, MapOptions, PoseSource, SaturationPolicy};
 use crate::world::World;
 use crate::{Error, Result};
@@ -55,6 +56,8 @@ pub struct MapArgs {
     /// Name the GPU adapter and print progress details.
     #[arg(long, short)]
     pub verbose: bool,
+    #[command(flatten)]
+    pub memory: MemoryArg,
 }
 
 fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> {
@@ -71,6 +74,26 @@ fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> 
 }
 
 impl MapArgs {
+    /// Refuses a job whose estimated memory (maps, truth raster, metrics and the
+    /// `extra` bytes of its run) exceeds `--max-memory`, naming the size.
+    pub fn check_memory(&self, o: &MapOptions, with_world: bool, extra: u64) -> Result<()> {
+        let est = limits::map_job_bytes(o.cols, o.rows, o.variants.len(), with_world)
+            .saturating_add(extra);
+        let what = format!(
+            "a {}x{} map{}",
+            o.cols,
+            o.rows,
+            if o.variants.len() > 1 {
+                format!(" with {} variants (--fusion {})", o.variants.len(), self.fusion)
+            } else {
+                String::new()
+            }
+        );
+        self.memory
+            .budget()
+            .check(&what, est, "use larger cells (--cell-mm) or a smaller --size")
+    }
+
     /// The model: `--model` or the shipped default.
     pub fn load_model(&self) -> Result<Model> {
         Model::load_or_default(self.model.as_deref())
@@ -83,15 +106,17 @@ impl MapArgs {
         } else {
             PriorMode::Model
         };
-        if !(self.pim_k.is_finite() && self.pim_k > 0.0) {
+        let (k_lo, k_hi) = limits::PIM_K_RANGE;
+        if !(self.pim_k.is_finite() && (k_lo..=k_hi).contains(&self.pim_k)) {
             return Err(Error::Usage(format!(
-                "--pim-k must be > 0, got {}",
+                "--pim-k must be in [{k_lo}, {k_hi}] (a fixed range: beyond it J-sums leave f32's range), got {}",
                 self.pim_k
             )));
         }
-        if !(self.eps > 0.0 && self.eps < 0.5) {
+        let (e_lo, e_hi) = limits::EPS_RANGE;
+        if !(self.eps >= e_lo && self.eps < e_hi) {
             return Err(Error::Usage(format!(
-                "--eps must be in (0, 0.5), got {}",
+                "--eps must be in [{e_lo}, {e_hi}), got {}",
                 self.eps
             )));
         }
@@ -112,9 +137,10 @@ impl MapArgs {
             None => None,
             Some(s) => {
                 let (lo, hi): (f32, f32) = pair(s, ',', "--clamp-belief")?;
-                if !(0.0 < lo && lo < 0.5 && 0.5 < hi && hi < 1.0) {
+                let e = limits::EPS_RANGE.0;
+                if !(e <= lo && lo < 0.5 && 0.5 < hi && hi <= 1.0 - e) {
                     return Err(Error::Usage(format!(
-                        "--clamp-belief needs 0 < MIN < 0.5 < MAX < 1, got {s}"
+                        "--clamp-belief needs {e} <= MIN < 0.5 < MAX <= 1 - {e}, got {s}"
                     )));
                 }
                 Some((lo, hi))
@@ -128,20 +154,37 @@ impl MapArgs {
         }
         let (cols, rows) = match (&self.size, world) {
             (Some(s), _) => {
-                crate::cli::bench::parse_size(s).map_err(|e| Error::Usage(format!("--size {e}")))?
+                let (c, r) = crate::cli::bench::parse_size(s)
+                    .map_err(|e| Error::Usage(format!("--size {e}")))?;
+                limits::check_map_cells(&format!("--size {s}"), c, r)?;
+                (c, r)
             }
-            (None, Some(w)) => (
-                (w.size_mm[0] / self.cell_mm as f64).ceil() as usize,
-                (w.size_mm[1] / self.cell_mm as f64).ceil() as usize,
-            ),
+            (None, Some(w)) => {
+                let what = format!(
+                    "--cell-mm {} over the world's extent {} x {} mm",
+                    self.cell_mm, w.size_mm[0], w.size_mm[1]
+                );
+                let too_big = || {
+                    Error::Usage(format!(
+                        "{what} gives more than the limit of {} cells per map (a fixed limit: use larger cells with --cell-mm or a smaller --size)",
+                        limits::MAX_MAP_CELLS
+                    ))
+                };
+                let c = limits::cells_along(w.size_mm[0], self.cell_mm as f64).ok_or_else(too_big)?;
+                let r = limits::cells_along(w.size_mm[1], self.cell_mm as f64).ok_or_else(too_big)?;
+                limits::check_map_cells(&what, c, r)?;
+                (c, r)
+            }
             (None, None) => (crate::constants::MAP_CELLS, crate::constants::MAP_CELLS),
         };
-        if cols == 0 || rows == 0 || cols.saturating_mul(rows) > 400_000_000 {
+        let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
+        let m = limits::MAX_COORD_MM as f32;
+        if !(ox.is_finite() && oy.is_finite() && ox.abs() <= m && oy.abs() <= m) {
             return Err(Error::Usage(format!(
-                "--size {cols}x{rows} is empty or too large"
+                "--origin-mm must be two finite numbers within ±{m:e} mm, got {:?}",
+                self.origin_mm
             )));
         }
-        let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
         Ok(MapOptions {
             variants,
             eps: self.eps,

@@ -4,7 +4,9 @@ use std::path::PathBuf;
 
 use clap::Args as ClapArgs;
 
+use crate::limits::MemoryArg;
 use crate::odometry::{Calibration, RecalibrationPolicy};
+use crate::output::{check_file_target, check_not_input};
 use crate::robot::simulator::{coverage, simulate, umbmark_calibration, SimConfig, SimSummary};
 use crate::robot::wheels::WheelParams;
 use crate::robot::IrModel;
@@ -56,9 +58,12 @@ pub struct RunArgs {
 pub struct Args {
     #[command(flatten)]
     pub run: RunArgs,
-    /// Output log (JSON Lines).
+    /// Output log (JSON Lines); `-` writes it to standard output (the summary then
+    /// goes to standard error).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub memory: MemoryArg,
 }
 
 impl RunArgs {
@@ -96,6 +101,7 @@ impl RunArgs {
         if self.steps_per_stop == 0 {
             return Err(Error::Usage("--steps-per-stop must be at least 1".into()));
         }
+        crate::limits::check_run(self.stops, self.steps_per_stop)?;
         let wheels = self.wheels()?;
         let calibration = self.calibration(&wheels)?;
         Ok(SimConfig {
@@ -165,13 +171,43 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
 
 pub fn run(a: Args) -> Result<()> {
     let world = World::load_or_builtin(a.run.world.as_deref())?;
+    crate::limits::check_run(a.run.stops, a.run.steps_per_stop)?;
+    // The run, and one more for the odometry comparison beside it.
+    let est = crate::limits::BASE_BYTES.saturating_add(
+        crate::limits::simulation_bytes(a.run.stops, a.run.steps_per_stop).saturating_mul(2),
+    );
+    a.memory.budget().check(
+        &format!(
+            "--stops {} --steps-per-stop {}",
+            a.run.stops, a.run.steps_per_stop
+        ),
+        est,
+        "record fewer stops",
+    )?;
+    let to_stdout = a.out.as_os_str() == "-";
+    if !to_stdout {
+        let inputs: Vec<&std::path::Path> = [a.run.world.as_deref(), a.run.calibration.as_deref()]
+            .into_iter()
+            .flatten()
+            .collect();
+        check_not_input("--out", &a.out, &inputs)?;
+        check_file_target(&a.out)?;
+    }
     let cfg = a.run.config()?;
     let ir = IrModel::default();
     let (log, summary) = simulate(&world, &ir, &cfg);
     // Everything that can fail comes before the log is written.
     let comparison = odometry_comparison(&world, &ir, &cfg)?;
-    log.save(&a.out)?;
-    println!("{}", summary_line(&world, &summary));
-    println!("{comparison}");
+    let text = format!("{}\n{comparison}", summary_line(&world, &summary));
+    if to_stdout {
+        let mut out = std::io::stdout().lock();
+        log.write_to(&mut out)
+            .and_then(|_| std::io::Write::flush(&mut out))
+            .map_err(|e| Error::io("(standard output)", e))?;
+        eprintln!("{text}");
+    } else {
+        log.save(&a.out)?;
+        println!("{text}");
+    }
     Ok(())
 }

@@ -21,6 +21,8 @@ pub struct Args {
     /// Output PNG.
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub memory: crate::limits::MemoryArg,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -31,13 +33,18 @@ pub fn run(a: Args) -> Result<()> {
         )));
     }
     let world = World::load_or_builtin(Some(&a.world))?;
-    let cells = (world.size_mm[0] / a.cell_mm).ceil() * (world.size_mm[1] / a.cell_mm).ceil();
-    if cells > 400e6 {
-        return Err(Error::Usage(format!(
-            "--cell-mm {} gives {cells:.0} pixels for {}; use a larger cell",
-            a.cell_mm, world.name
-        )));
-    }
+    let (cols, rows) = TruthRaster::world_cells(&world, a.cell_mm)
+        .map_err(|e| Error::Usage(format!("--cell-mm {}: {e}", a.cell_mm)))?;
+    // The raster, the image and the PNG encoder's rows.
+    let est = crate::limits::BASE_BYTES
+        .saturating_add(crate::limits::bytes(&[crate::limits::cells(cols, rows), 3]));
+    a.memory.budget().check(
+        &format!("--cell-mm {} ({cols}x{rows} pixels for {})", a.cell_mm, world.name),
+        est,
+        "use a larger --cell-mm",
+    )?;
+    crate::output::check_not_input("--out", &a.out, &[a.world.as_path()])?;
+    crate::output::check_file_target(&a.out)?;
     let r = TruthRaster::of_world(&world, a.cell_mm);
     write_png(&a.out, &GreyImage::from_truth(&r.cells, r.cols, r.rows))?;
     println!(

@@ -254,7 +254,7 @@ impl GpuMapper {
             clamp: params.clamp_sum.is_some(),
             weights: weight_bits(net),
         };
-        for chunk in stops.chunks(self.max_stops_per_batch.max(1)) {
+        for chunk in stops.chunks(self.batch_len(map, params)) {
             let binned = bin_stops(map, net, params, chunk);
             stats.cell_updates += binned.cell_updates;
             stats.workgroups += binned.stop_tiles.len() as u64;
@@ -392,6 +392,58 @@ pub(crate) fn fuse_params(
     }
 }
 
+/// Can the GPU mapper hold a `cols × rows` map: the kernel's tile and index range and,
+/// given the device's `limits`, its storage-buffer binding and buffer size? The reason
+/// when not.
+pub fn map_fits(
+    cols: usize,
+    rows: usize,
+    limits: Option<&wgpu::Limits>,
+) -> std::result::Result<(), String> {
+    let tiles_x = cols.div_ceil(TILE_W as usize);
+    let tiles_y = rows.div_ceil(TILE_H as usize);
+    let cells = (cols as u64).saturating_mul(rows as u64);
+    if tiles_x > MAX_TILES_PER_AXIS || tiles_y > MAX_TILES_PER_AXIS || cells > u32::MAX as u64 {
+        return Err(format!(
+            "a {cols}×{rows}-cell map is beyond the GPU kernel's index range"
+        ));
+    }
+    if let Some(l) = limits {
+        let bytes = cells.saturating_mul(4);
+        let max = l.max_storage_buffer_binding_size.min(l.max_buffer_size);
+        if bytes > max {
+            return Err(format!(
+                "a {cols}×{rows}-cell map needs a {} storage buffer; the adapter binds at most {}",
+                crate::limits::human(bytes),
+                crate::limits::human(max)
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl GpuMapper {
+    /// Stops per submit: [`GpuMapper::max_stops_per_batch`], fewer when each stop's
+    /// disc spans so many cells that a batch's tile lists and spans would pass
+    /// [`crate::limits::MAX_BATCH_BYTES`] (or the device's storage-buffer limit).
+    fn batch_len(&self, map: &GlobalMap, params: &FusionParams) -> usize {
+        let side = (2.0 * f64::from(params.radius_mm) / f64::from(map.cell_mm)).ceil() + 3.0;
+        let side = side.min(map.cols.max(map.rows) as f64 + 3.0);
+        let tiles = (side / f64::from(TILE_W) + 1.0).powi(2);
+        let per_stop = (tiles * 4.0 + side * 8.0).max(1.0);
+        let l = self.ctx.device.limits();
+        let cap = (crate::limits::MAX_BATCH_BYTES)
+            .min(l.max_storage_buffer_binding_size)
+            .min(l.max_buffer_size) as f64;
+        ((cap / per_stop) as usize).clamp(1, self.max_stops_per_batch.max(1))
+    }
+
+    /// [`map_fits`] on this mapper's device.
+    pub fn fits(&self, cols: usize, rows: usize) -> std::result::Result<(), String> {
+        map_fits(cols, rows, Some(&self.ctx.device.limits()))
+    }
+}
+
 /// Rejects inputs the GPU path cannot reproduce the CPU on (non-finite numbers,
 /// maps beyond the kernel's index range).
 fn check_inputs(
@@ -408,15 +460,9 @@ fn check_inputs(
             map.sum.len()
         )));
     }
-    let tiles_x = map.cols.div_ceil(TILE_W as usize);
-    let tiles_y = map.rows.div_ceil(TILE_H as usize);
-    if tiles_x > MAX_TILES_PER_AXIS
-        || tiles_y > MAX_TILES_PER_AXIS
-        || map.sum.len() > u32::MAX as usize
-    {
+    if let Err(why) = map_fits(map.cols, map.rows, None) {
         return Err(Error::Usage(format!(
-            "a {}×{}-cell map is too large for the GPU mapper (use coarser cells or --backend cpu)",
-            map.cols, map.rows
+            "{why} (use coarser cells or --backend cpu)"
         )));
     }
     let cell_ok = map.cell_mm.is_finite() && map.cell_mm > 0.0;
@@ -443,7 +489,8 @@ fn check_inputs(
             && s.sensors.iter().all(|v| v.is_finite());
         if !finite {
             return Err(Error::Usage(format!(
-                "stop {i}: pose or readings not finite: {s:?}"
+                "stop {i} of the batch: its pose ({} mm, {} mm, {} rad) or readings are not finite numbers",
+                s.x_mm, s.y_mm, s.theta_rad
             )));
         }
     }

@@ -20,6 +20,7 @@ use serde_json::{Map, Value};
 use crate::constants::{ISM_HIDDEN, ISM_INPUTS};
 use crate::error::top_level_key_line;
 use crate::ism::network::Network;
+use crate::limits::ISM_RADIUS_RANGE_MM;
 use crate::output::atomic;
 use crate::{Error, Result};
 
@@ -63,7 +64,7 @@ impl Model {
 
     /// Loads and validates a model file.
     pub fn load(path: &Path) -> Result<Model> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::limits::read_text_file(path)?;
         Model::parse(&text, path)
     }
 
@@ -95,11 +96,14 @@ impl Model {
         }
 
         let radius_mm = p.number(p.field(obj, "radius_mm")?, "radius_mm", "radius_mm")?;
-        if radius_mm <= 0.0 {
+        let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
+        if !(r_lo..=r_hi).contains(&radius_mm) {
             return Err(p.err(
                 "radius_mm",
                 "radius_mm",
-                format!("the local-map radius must be positive, got {radius_mm}"),
+                format!(
+                    "the local-map radius must be in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {radius_mm}"
+                ),
             ));
         }
 
@@ -188,8 +192,12 @@ impl Model {
         if !n.b2.is_finite() {
             return Err(format!("b2 is {}: weights must be finite", n.b2));
         }
-        if !(self.radius_mm.is_finite() && self.radius_mm > 0.0) {
-            return Err(format!("radius_mm is {}: must be positive", self.radius_mm));
+        let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
+        if !(r_lo..=r_hi).contains(&self.radius_mm) {
+            return Err(format!(
+                "radius_mm is {}: must be in [{r_lo}, {r_hi}] mm",
+                self.radius_mm
+            ));
         }
         if !(self.prior > 0.0 && self.prior < 1.0) {
             return Err(format!(

@@ -23,6 +23,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::constants::WHEELBASE_MM;
 use crate::error::{top_level_key_line, Error, Result};
+use crate::limits::WHEEL_RATIO_RANGE;
 
 /// The `format` value of a calibration file.
 pub const CALIBRATION_FORMAT: &str = "gridfuse-calib/1";
@@ -53,10 +54,11 @@ impl Calibration {
     /// A checked calibration: both values finite and > 0, else [`Error::Usage`] naming
     /// the field.
     pub fn new(ed: f64, eb: f64) -> Result<Self> {
+        let (lo, hi) = WHEEL_RATIO_RANGE;
         for (name, v) in [("ed", ed), ("eb", eb)] {
-            if !(v.is_finite() && v > 0.0) {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
                 return Err(Error::Usage(format!(
-                    "calibration {name} = {v}: must be finite and > 0"
+                    "calibration {name} = {v}: must be a finite number in [{lo}, {hi}]"
                 )));
             }
         }
@@ -126,7 +128,7 @@ impl CalibrationFile {
     /// not `gridfuse-calib/1`, `ed`/`eb` missing, not numbers, not finite or ≤ 0.
     pub fn load(path: impl AsRef<Path>) -> Result<Self> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::limits::read_text_file(path)?;
         Self::parse(&text, path)
     }
 
@@ -171,12 +173,13 @@ impl CalibrationFile {
                     format!("must be a number, found {v}"),
                 )
             })?;
-            if !x.is_finite() || x <= 0.0 {
+            let (lo, hi) = WHEEL_RATIO_RANGE;
+            if !(x.is_finite() && (lo..=hi).contains(&x)) {
                 return Err(Error::parse(
                     path,
                     line(field),
                     field,
-                    format!("must be finite and > 0, found {x}"),
+                    format!("must be a finite number in [{lo}, {hi}], found {x}"),
                 ));
             }
             Ok(x)

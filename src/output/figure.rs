@@ -42,23 +42,36 @@ pub fn auto_scale(max_panel_width: usize) -> usize {
     (max_panel_width / 200).clamp(1, 4)
 }
 
-/// Lays out `panels` left to right, labels above, `table` (if any) below, with text at
-/// `scale` (font pixel size; `None` chooses [`auto_scale`]). Images are top-aligned
-/// and centred in their column, each inside a one-pixel frame.
-pub fn side_by_side(panels: &[Panel], table: Option<&Table>, scale: Option<usize>) -> GreyImage {
-    let max_w = panels.iter().map(|p| p.image.width).max().unwrap_or(0);
+/// Where a figure's parts go.
+struct Layout {
+    s: usize,
+    margin: usize,
+    gap: usize,
+    line: usize,
+    left: usize,
+    col_w: Vec<usize>,
+    max_h: usize,
+    label_h: usize,
+    width: usize,
+    height: usize,
+    n_rows: usize,
+}
+
+fn table_cell(t: &Table, p: usize, r: usize) -> String {
+    t.cells
+        .get(p)
+        .and_then(|c| c.get(r))
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// The layout of panels of sizes and labels `dims` (width, height, label).
+fn layout(dims: &[(usize, usize, &str)], table: Option<&Table>, scale: Option<usize>) -> Layout {
+    let max_w = dims.iter().map(|d| d.0).max().unwrap_or(0);
     let s = scale.unwrap_or_else(|| auto_scale(max_w)).max(1);
     let margin = 4 * s;
     let gap = 6 * s;
     let line = font::LINE_HEIGHT * s + 2 * s;
-    let cell = |t: &Table, p: usize, r: usize| -> String {
-        t.cells
-            .get(p)
-            .and_then(|c| c.get(r))
-            .cloned()
-            .unwrap_or_default()
-    };
-
     let left = match table {
         Some(t) if !t.row_labels.is_empty() => {
             t.row_labels
@@ -71,29 +84,78 @@ pub fn side_by_side(panels: &[Panel], table: Option<&Table>, scale: Option<usize
         _ => 0,
     };
     let n_rows = table.map_or(0, |t| t.row_labels.len());
-    let col_w: Vec<usize> = panels
+    let col_w: Vec<usize> = dims
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            let mut w = (p.image.width + 2).max(font::text_width(&p.label, s));
+        .map(|(i, d)| {
+            let mut w = (d.0 + 2).max(font::text_width(d.2, s));
             if let Some(t) = table {
                 for r in 0..n_rows {
-                    w = w.max(font::text_width(&cell(t, i, r), s));
+                    w = w.max(font::text_width(&table_cell(t, i, r), s));
                 }
             }
             w
         })
         .collect();
-    let max_h = panels.iter().map(|p| p.image.height + 2).max().unwrap_or(0);
+    let max_h = dims.iter().map(|d| d.1 + 2).max().unwrap_or(0);
     let label_h = font::text_height(s) + margin;
     let width =
-        margin + left + col_w.iter().sum::<usize>() + gap * panels.len().saturating_sub(1) + margin;
+        margin + left + col_w.iter().sum::<usize>() + gap * dims.len().saturating_sub(1) + margin;
     let table_h = if n_rows > 0 {
         margin + n_rows * line
     } else {
         0
     };
     let height = margin + label_h + max_h + table_h + margin;
+    Layout {
+        s,
+        margin,
+        gap,
+        line,
+        left,
+        col_w,
+        max_h,
+        label_h,
+        width,
+        height,
+        n_rows,
+    }
+}
+
+/// The size (width, height) in pixels that [`side_by_side`] gives panels of sizes and
+/// labels `dims` (width, height, label), without drawing it: to check a figure's
+/// memory before making it.
+pub fn figure_size(
+    dims: &[(usize, usize, &str)],
+    table: Option<&Table>,
+    scale: Option<usize>,
+) -> (usize, usize) {
+    let l = layout(dims, table, scale);
+    (l.width.max(1), l.height.max(1))
+}
+
+/// Lays out `panels` left to right, labels above, `table` (if any) below, with text at
+/// `scale` (font pixel size; `None` chooses [`auto_scale`]). Images are top-aligned
+/// and centred in their column, each inside a one-pixel frame.
+pub fn side_by_side(panels: &[Panel], table: Option<&Table>, scale: Option<usize>) -> GreyImage {
+    let dims: Vec<(usize, usize, &str)> = panels
+        .iter()
+        .map(|p| (p.image.width, p.image.height, p.label.as_str()))
+        .collect();
+    let Layout {
+        s,
+        margin,
+        gap,
+        line,
+        left,
+        col_w,
+        max_h,
+        label_h,
+        width,
+        height,
+        n_rows,
+    } = layout(&dims, table, scale);
+    let cell = table_cell;
     let mut fig = GreyImage::new(width.max(1), height.max(1), BACKGROUND);
 
     let top_img = (margin + label_h) as i64;

@@ -8,11 +8,12 @@ pub mod atomic;
 pub mod figure;
 pub mod font;
 pub mod grey;
+pub mod manifest;
 pub mod npy;
 pub mod png;
 pub mod ros_map;
 
-pub use atomic::{write_bytes, write_file, AtomicDir};
+pub use atomic::{check_file_target, check_not_input, write_bytes, write_file, AtomicDir};
 pub use figure::{side_by_side, Panel, Table};
 pub use grey::{probability_to_grey, GreyImage};
 pub use npy::{read_npy_f32, read_npy_header, write_npy_f32, NpyHeader};

@@ -53,6 +53,18 @@ pub fn read_png(path: impl AsRef<Path>) -> Result<GreyImage> {
     })
 }
 
+/// A PNG's (width, height) from its header, without decoding it.
+pub fn read_png_size(path: impl AsRef<Path>) -> Result<(usize, usize)> {
+    let path = path.as_ref();
+    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
+    let (w, h) = reader
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?
+        .into_dimensions()
+        .map_err(|e| Error::invalid(path, format!("not a readable image: {e}")))?;
+    Ok((w as usize, h as usize))
+}
+
 fn dims(path: &Path, img: &GreyImage) -> Result<(u32, u32)> {
     if img.pixels.len() != img.width * img.height {
         return Err(Error::invalid(path, "image buffer does not match its size"));

@@ -55,6 +55,26 @@ impl Backend {
         }
     }
 
+    /// Opens the chosen backend for a `cols × rows` map, deciding before any work
+    /// whether the GPU can hold it: `auto` falls back to the CPU with a notice when the
+    /// map exceeds the adapter's limits (or there is no adapter); `gpu` fails then,
+    /// naming the limit.
+    pub fn open_for(choice: BackendChoice, verbose: bool, cols: usize, rows: usize) -> Result<Backend> {
+        let backend = Backend::open(choice, verbose)?;
+        if let Backend::Gpu(m) = &backend {
+            if let Err(why) = m.fits(cols, rows) {
+                if choice == BackendChoice::Gpu {
+                    return Err(crate::Error::Usage(format!(
+                        "--backend gpu: {why}; use --backend cpu (or auto) or coarser cells"
+                    )));
+                }
+                eprintln!("gridfuse: notice: {why}; mapping on the CPU");
+                return Ok(Backend::Cpu);
+            }
+        }
+        Ok(backend)
+    }
+
     /// A short name for messages.
     pub fn describe(&self) -> String {
         match self {

@@ -221,6 +221,9 @@ pub struct RunInfo<'a> {
     /// The log file the run was read from: copied byte for byte into the output (a real
     /// robot's extra fields survive). `None` (a simulated run): the log is written.
     pub log_file: Option<&'a Path>,
+    /// The bytes the log was read from (what `log_file` held when read: a pipe or
+    /// standard input cannot be read twice); copied instead of re-reading `log_file`.
+    pub log_bytes: Option<&'a [u8]>,
 }
 
 fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
@@ -323,8 +326,18 @@ pub fn write_outputs(
     info: &RunInfo,
     world: Option<&World>,
 ) -> Result<()> {
-    guard_replace(out)?;
     let dir = AtomicDir::create(out)?;
+    fill_outputs(&dir, results, info, world).map_err(|e| dir.rename_error(e))?;
+    dir.commit()?;
+    Ok(())
+}
+
+fn fill_outputs(
+    dir: &AtomicDir,
+    results: &[MapResult],
+    info: &RunInfo,
+    world: Option<&World>,
+) -> Result<()> {
     if results.len() == 1 {
         write_map_files(dir.path(), &results[0], info)?;
     } else {
@@ -365,33 +378,13 @@ pub fn write_outputs(
             serde_json::to_string_pretty(&json!({ "maps": all })).expect("JSON of plain values");
         crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())?;
     }
-    match info.log_file {
-        Some(src) => {
+    match (info.log_bytes, info.log_file) {
+        (Some(bytes), _) => crate::output::write_bytes(dir.join("run.jsonl"), bytes)?,
+        (None, Some(src)) => {
             let bytes = std::fs::read(src).map_err(|e| Error::io(src, e))?;
             crate::output::write_bytes(dir.join("run.jsonl"), &bytes)?;
         }
-        None => info.log.save(&dir.join("run.jsonl"))?,
+        (None, None) => info.log.save(&dir.join("run.jsonl"))?,
     }
-    dir.commit()?;
     Ok(())
-}
-
-/// An existing output folder is replaced whole at commit: refuse unless it is empty
-/// or an earlier gridfuse output (it holds `run.jsonl`), so a typo cannot wipe a folder.
-fn guard_replace(out: &Path) -> Result<()> {
-    if !out.is_dir() {
-        return Ok(());
-    }
-    let empty = std::fs::read_dir(out)
-        .map_err(|e| Error::io(out, e))?
-        .next()
-        .is_none();
-    if empty || out.join("run.jsonl").is_file() {
-        Ok(())
-    } else {
-        Err(Error::Usage(format!(
-            "refusing to replace {}: it exists and is not a gridfuse output folder (no run.jsonl)",
-            out.display()
-        )))
-    }
 }

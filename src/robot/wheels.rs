@@ -90,7 +90,12 @@ impl WheelParams {
         };
         check("ed", self.ed, false)?;
         check("eb", self.eb, false)?;
-        check("slip", self.slip, true)
+        check("slip", self.slip, true)?;
+        let (lo, hi) = crate::limits::WHEEL_RATIO_RANGE;
+        for (name, v) in [("ed", self.ed), ("eb", self.eb)] {
+            crate::limits::check_range(&format!("wheel parameter {name}"), v, lo, hi)?;
+        }
+        crate::limits::check_range("wheel parameter slip", self.slip, 0.0, 0.5)
     }
 
     /// Left wheel's diameter relative to nominal, `2/(E_d+1)`.

@@ -5,13 +5,16 @@
 //! [...] (optional), "readings": [[8 ints] × n], "sensors": [8 averaged], "calibrated": bool, …}`.
 //! Unknown fields are ignored; a missing or bad required field is an error naming the line.
 
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use crate::constants::{IR_MAX, N_SENSORS};
+use crate::limits::{
+    MemoryBudget, MAX_ANGLE_DEG, MAX_COORD_MM, MAX_LOG_LINE_BYTES, MAX_STOPS,
+};
 use crate::robot::Pose;
 use crate::{Error, Result};
 
@@ -130,19 +133,68 @@ impl RunLog {
         crate::output::atomic::write_file(path, |w| self.write_to(w))
     }
 
-    /// Reads and validates a log file.
+    /// Reads and validates a log file (`-`: standard input) within the default
+    /// memory budget.
     pub fn load(path: &Path) -> Result<RunLog> {
+        Ok(RunLog::load_with_bytes(path, MemoryBudget::default())?.0)
+    }
+
+    /// Reads and validates a log file, or standard input for `-`, once (a pipe or
+    /// `/dev/stdin` works like a file), and returns the log with the exact bytes read.
+    /// The bytes and the parsed stops together must fit `budget`; a line may be at
+    /// most [`MAX_LOG_LINE_BYTES`] long. Errors name the file and line.
+    pub fn load_with_bytes(path: &Path, budget: MemoryBudget) -> Result<(RunLog, Vec<u8>)> {
+        if path.as_os_str() == "-" {
+            let stdin = std::io::stdin();
+            return RunLog::read_limited(stdin.lock(), Path::new("(standard input)"), budget, true);
+        }
         let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-        RunLog::read(BufReader::new(f), path)
+        RunLog::read_limited(BufReader::new(f), path, budget, true)
     }
 
     /// Reads and validates a log from a reader; `path` is used in messages.
     pub fn read(reader: impl BufRead, path: &Path) -> Result<RunLog> {
+        Ok(RunLog::read_limited(reader, path, MemoryBudget::default(), false)?.0)
+    }
+
+    /// [`RunLog::read`] within a memory budget, keeping the bytes read when `keep`.
+    pub fn read_limited(
+        mut reader: impl BufRead,
+        path: &Path,
+        budget: MemoryBudget,
+        keep: bool,
+    ) -> Result<(RunLog, Vec<u8>)> {
         let mut header: Option<LogHeader> = None;
-        let mut stops = Vec::new();
-        for (i, line) in reader.lines().enumerate() {
-            let n = i + 1;
-            let line = line.map_err(|e| Error::io(path, e))?;
+        let mut stops: Vec<LogStop> = Vec::new();
+        let mut kept = Vec::new();
+        let mut buf = Vec::new();
+        let mut used: u64 = 0;
+        for n in 1usize.. {
+            buf.clear();
+            let got = (&mut reader)
+                .take(MAX_LOG_LINE_BYTES as u64 + 1)
+                .read_until(b'\n', &mut buf)
+                .map_err(|e| Error::io(path, e))?;
+            if got == 0 {
+                break;
+            }
+            if buf.len() > MAX_LOG_LINE_BYTES && buf.last() != Some(&b'\n') {
+                return Err(Error::parse(
+                    path,
+                    n,
+                    "(line)",
+                    format!(
+                        "longer than the limit of {} per line (a fixed limit of gridfuse)",
+                        crate::limits::human(MAX_LOG_LINE_BYTES as u64)
+                    ),
+                ));
+            }
+            if keep {
+                kept.extend_from_slice(&buf);
+            }
+            let line = std::str::from_utf8(&buf)
+                .map_err(|e| Error::parse(path, n, "(line)", format!("not UTF-8 text: {e}")))?;
+            used = used.saturating_add(if keep { buf.len() as u64 } else { 0 });
             if line.trim().is_empty() {
                 continue;
             }
@@ -164,6 +216,20 @@ impl RunLog {
                 }
                 Some(_) => {
                     let s = parse_stop(&v, path, n)?;
+                    if stops.len() as u64 >= MAX_STOPS {
+                        return Err(Error::parse(
+                            path,
+                            n,
+                            "stop",
+                            format!("more than the limit of {MAX_STOPS} stops per run (a fixed limit of gridfuse)"),
+                        ));
+                    }
+                    used = used.saturating_add(stop_bytes(&s));
+                    budget.check(
+                        &format!("the run log {} (up to line {n})", path.display()),
+                        used,
+                        "",
+                    )?;
                     if let Some(prev) = stops.last() {
                         let p: &LogStop = prev;
                         if s.stop <= p.stop {
@@ -181,8 +247,14 @@ impl RunLog {
         }
         let header =
             header.ok_or_else(|| Error::parse(path, 1, "format", "empty log: no header line"))?;
-        Ok(RunLog { header, stops })
+        Ok((RunLog { header, stops }, kept))
     }
+}
+
+/// Memory a parsed stop takes, bytes (the record, its readings, allocator slack).
+pub fn stop_bytes(s: &LogStop) -> u64 {
+    (std::mem::size_of::<LogStop>() + 64 + s.readings.len() * std::mem::size_of::<[u16; N_SENSORS]>())
+        as u64
 }
 
 fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
@@ -205,12 +277,16 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
             .ok_or_else(|| bad(field, "must be [x_mm, y_mm, theta_deg]".into()))?;
         let mut p = [0.0; 3];
         for (k, x) in a.iter().enumerate() {
-            p[k] = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                bad(
-                    field,
-                    format!("element {k} must be a finite number, got {x}"),
-                )
-            })?;
+            let max = if k == 2 { MAX_ANGLE_DEG } else { MAX_COORD_MM };
+            p[k] = x
+                .as_f64()
+                .filter(|x| x.is_finite() && x.abs() <= max)
+                .ok_or_else(|| {
+                    bad(
+                        field,
+                        format!("element {k} must be a finite number within ±{max:e}, got {x}"),
+                    )
+                })?;
         }
         Ok(Pose::from_file(p))
     };
@@ -292,14 +368,32 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
                 })?;
                 let mut out = [0.0; 3];
                 for (k, x) in a.iter().enumerate() {
-                    out[k] = x.as_f64().filter(|x| x.is_finite()).ok_or_else(|| {
-                        bad("correction", "elements must be finite numbers".into())
-                    })?;
+                    let max = if k == 2 { MAX_ANGLE_DEG } else { MAX_COORD_MM };
+                    out[k] = x
+                        .as_f64()
+                        .filter(|x| x.is_finite() && x.abs() <= max)
+                        .ok_or_else(|| {
+                            bad(
+                                "correction",
+                                format!("element {k} must be a finite number within ±{max:e}, got {x}"),
+                            )
+                        })?;
                 }
                 Some(out)
             }
         };
-    let bumps = obj.get("bumps").and_then(Value::as_u64).unwrap_or(0) as u32;
+    let bumps = match obj.get("bumps") {
+        None | Some(Value::Null) => 0,
+        Some(x) => x
+            .as_u64()
+            .and_then(|b| u32::try_from(b).ok())
+            .ok_or_else(|| {
+                bad(
+                    "bumps",
+                    format!("must be a whole number from 0 to {}, got {x}", u32::MAX),
+                )
+            })?,
+    };
     Ok(LogStop {
         stop,
         odom_pose,

@@ -22,8 +22,23 @@
 
 use std::collections::BTreeMap;
 
-use serde::Deserialize;
+use serde::{Deserialize, Deserializer};
 use toml::Spanned;
+
+/// A list of exactly `N` numbers (`[x, y]`, `[x, y, heading]`): more or fewer is an
+/// error naming the count, not silently cut.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Exact<const N: usize>(pub [f64; N]);
+
+impl<'de, const N: usize> Deserialize<'de> for Exact<N> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        let what = format!("{N} numbers");
+        <[f64; N]>::try_from(v.as_slice())
+            .map(Exact)
+            .map_err(|_| serde::de::Error::invalid_length(v.len(), &what.as_str()))
+    }
+}
 
 /// Default wall thickness, mm.
 pub const DEFAULT_WALL_THICKNESS_MM: f64 = 10.0;
@@ -36,7 +51,7 @@ pub const BUILTIN_MATERIALS: [(&str, f64); 2] = [("wood", 1.0), ("polystyrene", 
 #[serde(deny_unknown_fields)]
 pub(crate) struct WorldFile {
     pub name: Option<String>,
-    pub size_mm: Spanned<[f64; 2]>,
+    pub size_mm: Spanned<Exact<2>>,
     pub start: Spanned<StartSpec>,
     #[serde(default)]
     pub wall: Vec<Spanned<WallSpec>>,
@@ -51,14 +66,14 @@ pub(crate) struct WorldFile {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct StartSpec {
-    pub pose: [f64; 3],
+    pub pose: Exact<3>,
 }
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct WallSpec {
-    pub from: [f64; 2],
-    pub to: [f64; 2],
+    pub from: Exact<2>,
+    pub to: Exact<2>,
     pub thickness_mm: Option<f64>,
     pub material: Option<String>,
 }
@@ -66,8 +81,8 @@ pub(crate) struct WallSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RectSpec {
-    pub center: [f64; 2],
-    pub size: [f64; 2],
+    pub center: Exact<2>,
+    pub size: Exact<2>,
     pub angle_deg: Option<f64>,
     pub material: Option<String>,
 }
@@ -75,7 +90,7 @@ pub(crate) struct RectSpec {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct CircleSpec {
-    pub center: [f64; 2],
+    pub center: Exact<2>,
     pub radius_mm: f64,
     pub material: Option<String>,
 }

@@ -3,6 +3,7 @@
 
 pub mod file;
 pub mod geometry;
+pub mod index;
 pub mod raster;
 pub mod shape;
 #[allow(clippy::module_inception)]

@@ -5,8 +5,10 @@ use std::path::{Path, PathBuf};
 
 use super::file::{field_of, line_of, WorldFile, BUILTIN_MATERIALS, DEFAULT_WALL_THICKNESS_MM};
 use super::geometry::RayHit;
+use super::index::IndexCell;
 use super::shape::{Shape, ShapeKind};
 use crate::constants::ROBOT_RADIUS_MM;
+use crate::limits::{MAX_ANGLE_DEG, MAX_OBSTACLES, MAX_REFLECTIVITY, MAX_WORLD_MM};
 use crate::robot::Pose;
 use crate::{Error, Result};
 
@@ -20,15 +22,20 @@ pub struct World {
     /// Where the robot starts.
     pub start: Pose,
     /// All obstacles: walls first, then rectangles, then circles, in file order.
+    /// Queries use a spatial index built on first use; after changing a shape in
+    /// place call [`World::reindex`] (a list that grew, shrank or was replaced is
+    /// noticed and scanned linearly until then).
     pub shapes: Vec<Shape>,
     /// Where it was loaded from, if from a file.
     pub path: Option<PathBuf>,
+    /// The spatial index over `shapes` (lazy; not part of equality).
+    index: IndexCell,
 }
 
 impl World {
     /// Loads and validates a world file.
     pub fn load(path: &Path) -> Result<World> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::limits::read_text_file(path)?;
         World::parse(&text, path)
     }
 
@@ -48,13 +55,24 @@ impl World {
             .iter()
             .map(|(n, r)| (n.to_string(), *r))
             .collect();
+        let n_obstacles = file.wall.len() + file.rect.len() + file.circle.len();
+        if n_obstacles > MAX_OBSTACLES {
+            return Err(Error::parse(
+                path,
+                1,
+                "wall/rect/circle",
+                format!(
+                    "{n_obstacles} obstacles, more than the limit of {MAX_OBSTACLES} per world (a fixed limit of gridfuse)"
+                ),
+            ));
+        }
         for (name, refl) in &file.materials {
             let v = *refl.get_ref();
-            if !(v.is_finite() && v > 0.0) {
+            if !(v.is_finite() && v > 0.0 && v <= MAX_REFLECTIVITY) {
                 return Err(err(
                     &refl.span(),
                     format!("materials.{name}"),
-                    format!("reflectivity must be a positive number, got {v}"),
+                    format!("reflectivity must be a number in (0, {MAX_REFLECTIVITY}], got {v}"),
                 ));
             }
             materials.insert(name.clone(), v);
@@ -73,12 +91,21 @@ impl World {
             })
         };
 
-        let size = *file.size_mm.get_ref();
+        let size = file.size_mm.get_ref().0;
         if !(size.iter().all(|v| v.is_finite() && *v > 0.0)) {
             return Err(err(
                 &file.size_mm.span(),
                 "size_mm".into(),
                 format!("both sizes must be positive, got {size:?}"),
+            ));
+        }
+        if size.iter().any(|v| *v > MAX_WORLD_MM) {
+            return Err(err(
+                &file.size_mm.span(),
+                "size_mm".into(),
+                format!(
+                    "each side must be at most {MAX_WORLD_MM} mm (100 m, a fixed limit of gridfuse), got {size:?}"
+                ),
             ));
         }
 
@@ -94,9 +121,10 @@ impl World {
                     format!("must be positive, got {t}"),
                 ));
             }
-            check_finite(&[s.from[0], s.from[1], s.to[0], s.to[1]])
+            let (from, to) = (s.from.0, s.to.0);
+            check_finite(&[from[0], from[1], to[0], to[1]])
                 .map_err(|m| err(&w.span(), format!("{label}.from/to"), m))?;
-            if s.from == s.to {
+            if from == to {
                 return Err(err(
                     &w.span(),
                     format!("{label}.to"),
@@ -106,7 +134,7 @@ impl World {
             let refl = material(&s.material, &w.span(), format!("{label}.material"))?;
             // The map must hold the segment and its thickness; the square caps that
             // close corners may stick out (a wall drawn edge to edge is fine).
-            let core = ShapeKind::wall(s.from, s.to, 0.0);
+            let core = ShapeKind::wall(from, to, 0.0);
             let core = match core {
                 ShapeKind::Box {
                     center,
@@ -123,7 +151,7 @@ impl World {
                 w.span(),
                 core,
                 Shape {
-                    kind: ShapeKind::wall(s.from, s.to, t),
+                    kind: ShapeKind::wall(from, to, t),
                     reflectivity: refl,
                     label,
                 },
@@ -132,20 +160,21 @@ impl World {
         for (i, r) in file.rect.iter().enumerate() {
             let s = r.get_ref();
             let label = format!("rect[{i}]");
-            if !(s.size.iter().all(|v| v.is_finite() && *v > 0.0)) {
+            let (size2, center) = (s.size.0, s.center.0);
+            if !(size2.iter().all(|v| v.is_finite() && *v > 0.0)) {
                 return Err(err(
                     &r.span(),
                     format!("{label}.size"),
-                    format!("both sizes must be positive, got {:?}", s.size),
+                    format!("both sizes must be positive, got {size2:?}"),
                 ));
             }
-            check_finite(&s.center).map_err(|m| err(&r.span(), format!("{label}.center"), m))?;
+            check_finite(&center).map_err(|m| err(&r.span(), format!("{label}.center"), m))?;
             let angle = s.angle_deg.unwrap_or(0.0);
-            check_finite(&[angle]).map_err(|m| err(&r.span(), format!("{label}.angle_deg"), m))?;
+            check_angle(angle).map_err(|m| err(&r.span(), format!("{label}.angle_deg"), m))?;
             let refl = material(&s.material, &r.span(), format!("{label}.material"))?;
             let kind = ShapeKind::Box {
-                center: s.center,
-                half: [s.size[0] / 2.0, s.size[1] / 2.0],
+                center,
+                half: [size2[0] / 2.0, size2[1] / 2.0],
                 angle: angle.to_radians(),
             };
             shapes.push((
@@ -168,10 +197,11 @@ impl World {
                     format!("must be positive, got {}", s.radius_mm),
                 ));
             }
-            check_finite(&s.center).map_err(|m| err(&c.span(), format!("{label}.center"), m))?;
+            check_finite(&s.center.0)
+                .map_err(|m| err(&c.span(), format!("{label}.center"), m))?;
             let refl = material(&s.material, &c.span(), format!("{label}.material"))?;
             let kind = ShapeKind::Circle {
-                center: s.center,
+                center: s.center.0,
                 radius: s.radius_mm,
             };
             shapes.push((
@@ -199,8 +229,9 @@ impl World {
             }
         }
 
-        let sp = file.start.get_ref().pose;
+        let sp = file.start.get_ref().pose.0;
         check_finite(&sp).map_err(|m| err(&file.start.span(), "start.pose".into(), m))?;
+        check_angle(sp[2]).map_err(|m| err(&file.start.span(), "start.pose".into(), m))?;
         let start = Pose::from_file(sp);
         let name = file.name.clone().unwrap_or_else(|| {
             path.file_stem()
@@ -212,6 +243,7 @@ impl World {
             start,
             shapes: shapes.into_iter().map(|(_, _, s)| s).collect(),
             path: Some(path.to_path_buf()),
+            index: IndexCell::default(),
         };
         if !world.disc_fits(start.x, start.y, ROBOT_RADIUS_MM) {
             let what = world
@@ -233,7 +265,15 @@ impl World {
 
     /// Is the point inside an obstacle? (Points outside the map are not.)
     pub fn in_obstacle(&self, p: [f64; 2]) -> bool {
-        self.shapes.iter().any(|s| s.kind.contains(p))
+        match self.index.get(&self.shapes) {
+            Some(ix) => ix.in_obstacle(&self.shapes, p),
+            None => self.shapes.iter().any(|s| s.kind.contains(p)),
+        }
+    }
+
+    /// Rebuilds the spatial index on next use (call after changing `shapes` in place).
+    pub fn reindex(&mut self) {
+        self.index = IndexCell::default();
     }
 
     /// Does a disc of `radius` mm at (x, y) fit: inside the map and clear of every obstacle?
@@ -242,14 +282,35 @@ impl World {
             && y - radius >= 0.0
             && x + radius <= self.size_mm[0]
             && y + radius <= self.size_mm[1]
-            && self
-                .shapes
-                .iter()
-                .all(|s| s.kind.signed_distance([x, y]) >= radius)
+            && match self
+                .index
+                .get(&self.shapes)
+                .and_then(|ix| ix.clear_of_all(&self.shapes, [x, y], radius))
+            {
+                Some(clear) => clear,
+                None => self
+                    .shapes
+                    .iter()
+                    .all(|s| s.kind.signed_distance([x, y]) >= radius),
+            }
     }
 
-    /// The first obstacle along the unit ray `origin + t·dir`, 0 < t ≤ `max_mm`.
+    /// The first obstacle along the unit ray `origin + t·dir`, 0 < t ≤ `max_mm`
+    /// (the lowest t; on a tie, the lowest shape index).
     pub fn ray_cast(&self, origin: [f64; 2], dir: [f64; 2], max_mm: f64) -> Option<RayHit> {
+        if let Some(hit) = self
+            .index
+            .get(&self.shapes)
+            .and_then(|ix| ix.ray_cast(&self.shapes, origin, dir, max_mm))
+        {
+            return hit;
+        }
+        self.ray_cast_linear(origin, dir, max_mm)
+    }
+
+    /// [`World::ray_cast`] by scanning every obstacle (the specification the index
+    /// is tested against).
+    pub fn ray_cast_linear(&self, origin: [f64; 2], dir: [f64; 2], max_mm: f64) -> Option<RayHit> {
         let mut best: Option<RayHit> = None;
         for (i, s) in self.shapes.iter().enumerate() {
             if let Some((t, n)) = s.kind.ray_cast(origin, dir) {
@@ -287,6 +348,16 @@ impl World {
     }
 }
 
+fn check_angle(deg: f64) -> std::result::Result<(), String> {
+    if deg.is_finite() && deg.abs() <= MAX_ANGLE_DEG {
+        Ok(())
+    } else {
+        Err(format!(
+            "an angle must be a finite number of degrees within ±{MAX_ANGLE_DEG:e}, got {deg}"
+        ))
+    }
+}
+
 fn check_finite(v: &[f64]) -> std::result::Result<(), String> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
@@ -304,6 +375,7 @@ impl World {
             start,
             shapes,
             path: None,
+            index: IndexCell::default(),
         }
     }
 
