@@ -4,6 +4,7 @@ use std::fs;
 use std::path::Path;
 
 use gridfuse::output::atomic::{write_bytes, write_file, AtomicDir};
+use gridfuse::output::manifest::MANIFEST_FILE;
 
 /// Everything in `dir`, sorted (hidden temporaries included).
 fn listing(dir: &Path) -> Vec<String> {
@@ -74,7 +75,10 @@ fn committed_folder_appears_with_its_files() {
     write_bytes(dir.join("map.png"), b"png").unwrap();
     fs::write(dir.join("metrics.json"), b"{}").unwrap();
     assert_eq!(dir.commit().unwrap(), out);
-    assert_eq!(listing(&out), vec!["map.png", "metrics.json"]);
+    assert_eq!(
+        listing(&out),
+        vec![MANIFEST_FILE, "map.png", "metrics.json"]
+    );
     assert_eq!(
         listing(tmp.path()),
         vec!["run"],
@@ -101,23 +105,24 @@ fn folder_dropped_midway_leaves_nothing() {
 fn existing_folder_is_replaced_only_at_commit() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("run");
-    fs::create_dir(&out).unwrap();
-    fs::write(out.join("old.txt"), b"old").unwrap();
+    let dir = AtomicDir::create(&out).unwrap();
+    write_bytes(dir.join("old.txt"), b"old").unwrap();
+    dir.commit().unwrap();
 
     // A failed rewrite leaves the old folder untouched.
     {
         let dir = AtomicDir::create(&out).unwrap();
         write_bytes(dir.join("new.txt"), b"new").unwrap();
-        assert_eq!(listing(&out), vec!["old.txt"]);
+        assert_eq!(listing(&out), vec![MANIFEST_FILE, "old.txt"]);
     }
-    assert_eq!(listing(&out), vec!["old.txt"]);
+    assert_eq!(listing(&out), vec![MANIFEST_FILE, "old.txt"]);
     assert_eq!(listing(tmp.path()), vec!["run"]);
 
     // A committed rewrite replaces it whole.
     let dir = AtomicDir::create(&out).unwrap();
     write_bytes(dir.join("new.txt"), b"new").unwrap();
     dir.commit().unwrap();
-    assert_eq!(listing(&out), vec!["new.txt"]);
+    assert_eq!(listing(&out), vec![MANIFEST_FILE, "new.txt"]);
     assert_eq!(
         listing(tmp.path()),
         vec!["run"],

@@ -102,7 +102,7 @@ impl Model {
                 "radius_mm",
                 "radius_mm",
                 format!(
-                    "the local-map radius must be in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {radius_mm}"
+                    "the local-map radius must be positive, in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {radius_mm}"
                 ),
             ));
         }

@@ -179,7 +179,7 @@ impl CalibrationFile {
                     path,
                     line(field),
                     field,
-                    format!("must be a finite number in [{lo}, {hi}], found {x}"),
+                    format!("must be finite and > 0, in [{lo}, {hi}] (a fixed range), found {x}"),
                 ));
             }
             Ok(x)
