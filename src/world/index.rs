@@ -138,21 +138,31 @@ impl ObstacleIndex {
         ))
     }
 
-    /// Is `p` inside an obstacle? Same answer as `shapes.iter().any(contains)`.
-    pub fn in_obstacle(&self, shapes: &[Shape], p: [f64; 2]) -> bool {
+    /// Is `p` inside an obstacle? Same answer as `shapes.iter().any(contains)`;
+    /// `None` for a non-finite point (the caller scans: NaN arithmetic has its own
+    /// answers).
+    pub fn in_obstacle(&self, shapes: &[Shape], p: [f64; 2]) -> Option<bool> {
+        if !(p[0].is_finite() && p[1].is_finite()) {
+            return None;
+        }
         let (Some((c, _)), Some((r, _))) = (self.span(p[0], p[0], 0), self.span(p[1], p[1], 1))
         else {
-            return false;
+            return Some(false);
         };
-        self.cell_items(c, r)
-            .iter()
-            .any(|&i| shapes[i as usize].kind.contains(p))
+        Some(
+            self.cell_items(c, r)
+                .iter()
+                .any(|&i| shapes[i as usize].kind.contains(p)),
+        )
     }
 
     /// Are all obstacles at least `radius` from `p` (signed distance ≥ radius)? Same
     /// answer as the linear scan; `None` when the disc spans so many cells that the
     /// scan is cheaper.
     pub fn clear_of_all(&self, shapes: &[Shape], p: [f64; 2], radius: f64) -> Option<bool> {
+        if !(p[0].is_finite() && p[1].is_finite() && radius.is_finite()) {
+            return None;
+        }
         let reach = radius.max(0.0) + self.margin;
         let (Some((c0, c1)), Some((r0, r1))) = (
             self.span(p[0] - reach, p[0] + reach, 0),

@@ -265,8 +265,12 @@ impl World {
 
     /// Is the point inside an obstacle? (Points outside the map are not.)
     pub fn in_obstacle(&self, p: [f64; 2]) -> bool {
-        match self.index.get(&self.shapes) {
-            Some(ix) => ix.in_obstacle(&self.shapes, p),
+        match self
+            .index
+            .get(&self.shapes)
+            .and_then(|ix| ix.in_obstacle(&self.shapes, p))
+        {
+            Some(inside) => inside,
             None => self.shapes.iter().any(|s| s.kind.contains(p)),
         }
     }
