@@ -27,6 +27,7 @@
 //! | model `radius_mm` | 1..=1000 mm ([`ISM_RADIUS_RANGE_MM`]) | fixed |
 //! | E_d, E_b (calibration files, `--ed`, `--eb`) | 0.5..=2 ([`WHEEL_RATIO_RANGE`]) | fixed |
 //! | reflectivity of a material | (0, 100] ([`MAX_REFLECTIVITY`]) | fixed |
+//! | model weights and biases | ±1e4 ([`MAX_WEIGHT`]) | fixed |
 //!
 //! The fixed ones keep numbers where the simulator and the f32 maps stay exact and
 //! finite (a 1 km coordinate still has 0.06 mm steps in f32; J-sums of 10 M stops at
@@ -73,6 +74,9 @@ pub const EPS_RANGE: (f32, f32) = (1e-6, 0.5);
 pub const ISM_RADIUS_RANGE_MM: (f32, f32) = (1.0, 1000.0);
 /// E_d and E_b (true or believed): [min, max].
 pub const WHEEL_RATIO_RANGE: (f64, f64) = (0.5, 2.0);
+/// Largest |weight| or |bias| of the inverse sensor model (trained ones stay below
+/// 20; with inputs in [0, 1] the network's sums then stay finite in f32).
+pub const MAX_WEIGHT: f64 = 1e4;
 /// Largest reflectivity of a material, relative to wood.
 pub const MAX_REFLECTIVITY: f64 = 100.0;
 

@@ -20,7 +20,7 @@ use serde_json::{Map, Value};
 use crate::constants::{ISM_HIDDEN, ISM_INPUTS};
 use crate::error::top_level_key_line;
 use crate::ism::network::Network;
-use crate::limits::ISM_RADIUS_RANGE_MM;
+use crate::limits::{ISM_RADIUS_RANGE_MM, MAX_WEIGHT};
 use crate::output::atomic;
 use crate::{Error, Result};
 
@@ -177,20 +177,27 @@ impl Model {
         let n = &self.network;
         for (j, row) in n.w1.iter().enumerate() {
             for (k, v) in row.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("w1[{j}][{k}] is {v}: weights must be finite"));
+                if !(v.is_finite() && f64::from(v.abs()) <= MAX_WEIGHT) {
+                    return Err(format!(
+                        "w1[{j}][{k}] is {v}: weights must be finite, within ±{MAX_WEIGHT:e}"
+                    ));
                 }
             }
         }
         for (name, vals) in [("b1", &n.b1), ("w2", &n.w2)] {
             for (j, v) in vals.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("{name}[{j}] is {v}: weights must be finite"));
+                if !(v.is_finite() && f64::from(v.abs()) <= MAX_WEIGHT) {
+                    return Err(format!(
+                        "{name}[{j}] is {v}: weights must be finite, within ±{MAX_WEIGHT:e}"
+                    ));
                 }
             }
         }
-        if !n.b2.is_finite() {
-            return Err(format!("b2 is {}: weights must be finite", n.b2));
+        if !(n.b2.is_finite() && f64::from(n.b2.abs()) <= MAX_WEIGHT) {
+            return Err(format!(
+                "b2 is {}: weights must be finite, within ±{MAX_WEIGHT:e}",
+                n.b2
+            ));
         }
         let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
         if !(r_lo..=r_hi).contains(&self.radius_mm) {
@@ -386,6 +393,15 @@ impl Parser<'_> {
         let f = x as f32;
         if !f.is_finite() {
             return Err(self.err(key, field, format!("{x} does not fit a finite f32")));
+        }
+        if f64::from(f.abs()) > MAX_WEIGHT {
+            return Err(self.err(
+                key,
+                field,
+                format!(
+                    "{x} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)"
+                ),
+            ));
         }
         Ok(f)
     }
