@@ -18,7 +18,7 @@
 //! | world side | 100 m ([`MAX_WORLD_MM`]) | fixed |
 //! | positions in files, map origin | ±1 km ([`MAX_COORD_MM`]) | fixed |
 //! | headings in files | ±1e9° ([`MAX_ANGLE_DEG`]) | fixed |
-//! | world, model, calibration, metrics file | 64 MiB ([`MAX_INPUT_FILE_BYTES`]) | fixed |
+//! | world, model, calibration, metrics file | 16 MiB ([`MAX_INPUT_FILE_BYTES`]) | fixed |
 //! | line of a run log | 1 MiB ([`MAX_LOG_LINE_BYTES`]) | fixed |
 //! | figure text scale | 1..=16 ([`MAX_TEXT_SCALE`]) | fixed |
 //! | `bench --runs` | 1..=1000 ([`MAX_BENCH_RUNS`]) | fixed |
@@ -59,7 +59,7 @@ pub const MAX_COORD_MM: f64 = 1_000_000.0;
 /// Largest |heading| in a file, degrees.
 pub const MAX_ANGLE_DEG: f64 = 1e9;
 /// Largest world, model, calibration or metrics file read whole, bytes.
-pub const MAX_INPUT_FILE_BYTES: u64 = 64 << 20;
+pub const MAX_INPUT_FILE_BYTES: u64 = 16 << 20;
 /// Longest line of a run log, bytes (a stop with 10 readings is about 500).
 pub const MAX_LOG_LINE_BYTES: usize = 1 << 20;
 /// Largest text scale of a figure (font pixel size in image pixels).

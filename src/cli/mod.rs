@@ -65,11 +65,32 @@ pub fn main() -> i32 {
         Command::LocalMaps(a) => local_maps::run(a),
         Command::Bench(a) => bench::run(a),
     };
-    match result {
+    let code = match result {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("gridfuse: error: {e}");
             1
         }
+    };
+    if std::env::var_os(PEAK_MEMORY_ENV).is_some() {
+        report_peak_memory();
+    }
+    code
+}
+
+/// Set (to anything) to have gridfuse print its peak resident memory on standard
+/// error as it ends: `gridfuse: peak memory: N kB` (Linux; what `/usr/bin/time -v`
+/// calls the maximum resident set size).
+pub const PEAK_MEMORY_ENV: &str = "GRIDFUSE_PEAK_MEMORY";
+
+fn report_peak_memory() {
+    let hwm = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:").map(|v| v.trim().to_string()))
+        });
+    if let Some(v) = hwm {
+        eprintln!("gridfuse: peak memory: {v}");
     }
 }

@@ -144,12 +144,12 @@ impl Model {
             let name = format!("w1[{j}]");
             let vals = p.array(row, "w1", &name, ISM_INPUTS, "weights (one per input)")?;
             for (k, v) in vals.iter().enumerate() {
-                w1[j][k] = p.number(v, "w1", &format!("w1[{j}][{k}]"))?;
+                w1[j][k] = p.weight(v, "w1", &format!("w1[{j}][{k}]"))?;
             }
         }
         let b1 = p.vector::<ISM_HIDDEN>(obj, "b1", "biases (one per hidden unit)")?;
         let w2 = p.vector::<ISM_HIDDEN>(obj, "w2", "weights (one per hidden unit)")?;
-        let b2 = p.number(p.field(obj, "b2")?, "b2", "b2")?;
+        let b2 = p.weight(p.field(obj, "b2")?, "b2", "b2")?;
 
         let trained = match obj.get("trained") {
             None => Value::Object(Map::new()),
@@ -394,12 +394,18 @@ impl Parser<'_> {
         if !f.is_finite() {
             return Err(self.err(key, field, format!("{x} does not fit a finite f32")));
         }
+        Ok(f)
+    }
+
+    /// A weight or bias: a finite number within ±[`MAX_WEIGHT`].
+    fn weight(&self, v: &Value, key: &str, field: &str) -> Result<f32> {
+        let f = self.number(v, key, field)?;
         if f64::from(f.abs()) > MAX_WEIGHT {
             return Err(self.err(
                 key,
                 field,
                 format!(
-                    "{x} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)"
+                    "{f} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)"
                 ),
             ));
         }
@@ -438,7 +444,7 @@ impl Parser<'_> {
         let vals = self.array(self.field(obj, key)?, key, key, N, what)?;
         let mut out = [0.0f32; N];
         for (j, v) in vals.iter().enumerate() {
-            out[j] = self.number(v, key, &format!("{key}[{j}]"))?;
+            out[j] = self.weight(v, key, &format!("{key}[{j}]"))?;
         }
         Ok(out)
     }

@@ -346,7 +346,7 @@ impl AtomicDir {
 
     /// The recovery the module docs promise: with no folder at the final name, a
     /// stale `.NAME.old*` (a commit interrupted between its two renames) is renamed
-    /// back; then stale `.NAME.part*` and `.NAME.old*` are removed.
+    /// back; then stale `.NAME.part*`, `.NAME.old*` and `.NAME.tmp*` are removed.
     fn recover(final_dir: &Path, parent: &Path, name: &OsString) {
         if fs::symlink_metadata(final_dir).is_err() {
             if let Some(old) = temporaries(parent, name, &["old"])
@@ -363,7 +363,7 @@ impl AtomicDir {
                 }
             }
         }
-        clean_stale(parent, name, &["part", "old"]);
+        clean_stale(parent, name, &["part", "old", "tmp"]);
     }
 
     /// The temporary folder to write into (valid until commit or drop).

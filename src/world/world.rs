@@ -41,6 +41,25 @@ impl World {
 
     /// Parses and validates world TOML; `path` is used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<World> {
+        // An upper bound on the obstacles before the TOML parser builds the document
+        // (it needs some 40 bytes per byte of text): every `[[table]]` header and
+        // every inline table.
+        let bound = text
+            .lines()
+            .filter(|l| l.trim_start().starts_with("[["))
+            .count()
+            + text.matches('{').count();
+        if bound > MAX_OBSTACLES + 1 {
+            return Err(Error::parse(
+                path,
+                1,
+                "wall/rect/circle",
+                format!(
+                    "{} tables (obstacles and inline tables), more than the limit of {MAX_OBSTACLES} obstacles per world (a fixed limit of gridfuse)",
+                    bound
+                ),
+            ));
+        }
         let file: WorldFile = toml::from_str(text).map_err(|e| {
             let span = e.span();
             let line = span.clone().map_or(1, |s| line_of(text, s.start));
@@ -62,7 +81,7 @@ impl World {
                 1,
                 "wall/rect/circle",
                 format!(
-                    "{n_obstacles} obstacles, more than the limit of {MAX_OBSTACLES} per world (a fixed limit of gridfuse)"
+                    "{n_obstacles} obstacles, more than the limit of {MAX_OBSTACLES} obstacles per world (a fixed limit of gridfuse)"
                 ),
             ));
         }
