@@ -133,11 +133,14 @@ impl MemoryBudget {
         } else {
             format!(", or {hint}")
         };
+        let (mut need, mut have) = (human(estimate), human(self.bytes));
+        if need == have {
+            need = format!("{estimate} bytes");
+            have = format!("{} bytes", self.bytes);
+        }
         Err(Error::Usage(format!(
-            "{what} needs about {} of memory, more than the limit of {} \
-             (--max-memory); raise it with --max-memory SIZE{hint}",
-            human(estimate),
-            human(self.bytes)
+            "{what} needs about {need} of memory, more than the limit of {have} \
+             (--max-memory); raise it with --max-memory SIZE{hint}"
         )))
     }
 }
@@ -147,12 +150,13 @@ impl MemoryBudget {
 pub const MAX_BATCH_BYTES: u64 = 256 << 20;
 /// Bytes per map cell a mapping job keeps per variant (J-sums and probabilities, f32).
 pub const MAP_BYTES_PER_CELL_PER_VARIANT: u64 = 8;
-/// Bytes per map cell a mapping job needs once, whatever the variants: the observed
-/// mask, the GPU's copies of the map (device buffer and read-back, host memory on
-/// lavapipe), image rows while writing, and, with a world, the truth raster and the
-/// metrics (a distance transform in f64 and the sorted (p, truth) pairs of ROC AUC).
+/// Bytes per map cell a mapping job without a world needs once, whatever the
+/// variants: the observed mask, the GPU's copies of the map (device buffer and
+/// read-back, host memory on lavapipe) and the image rows while writing.
 pub const MAP_BYTES_PER_CELL_ONCE: u64 = 16;
-/// The same with a world (truth raster and metrics).
+/// The same with a world: also the truth raster and the metrics (a distance transform
+/// in f64, the evaluation region, the sorted (p, truth) pairs of ROC AUC). Measured
+/// peaks stay below the estimate (docs/limits.md).
 pub const MAP_BYTES_PER_CELL_WITH_WORLD: u64 = 80;
 /// Bytes per map cell per variant of the figure of `--fusion all` (one grey panel
 /// each, the figure, its PNG rows).
@@ -194,7 +198,11 @@ pub fn simulation_bytes(stops: usize, steps_per_stop: usize) -> u64 {
 /// Refuses a simulated run beyond the fixed limits on stops and steps per stop.
 pub fn check_run(stops: usize, steps_per_stop: usize) -> Result<()> {
     check_count("--stops", stops as u64, MAX_STOPS)?;
-    check_count("--steps-per-stop", steps_per_stop as u64, MAX_STEPS_PER_STOP)
+    check_count(
+        "--steps-per-stop",
+        steps_per_stop as u64,
+        MAX_STEPS_PER_STOP,
+    )
 }
 
 /// `a · b · …` with saturation at `u64::MAX` (sizes derived from inputs never wrap).

@@ -53,10 +53,18 @@ impl Tally {
     fn report(&self) {
         let ok = self.ok.load(std::sync::atomic::Ordering::Relaxed);
         let err = self.err.load(std::sync::atomic::Ordering::Relaxed);
-        eprintln!("fuzz {}: {} cases, {ok} accepted, {err} refused", self.what, ok + err);
+        eprintln!(
+            "fuzz {}: {} cases, {ok} accepted, {err} refused",
+            self.what,
+            ok + err
+        );
         let n = ok + err;
         assert!(n >= cases() as usize, "{}: ran {n} cases", self.what);
-        assert!(ok * 50 >= n && err * 50 >= n, "{}: {ok} accepted, {err} refused", self.what);
+        assert!(
+            ok * 50 >= n && err * 50 >= n,
+            "{}: {ok} accepted, {err} refused",
+            self.what
+        );
     }
 }
 
@@ -71,10 +79,43 @@ fn runner() -> TestRunner {
 
 /// Numbers and tokens that break careless parsers.
 const NASTY: &[&str] = &[
-    "1e30", "-1e30", "1e308", "-1e308", "1e-320", "nan", "NaN", "inf", "-inf", "Infinity",
-    "0", "-0", "-1", "0.0", "1", "2", "4294967296", "18446744073709551616", "9e18", "1e7",
-    "\"abc\"", "true", "null", "[]", "{}", "[1, 2, 3, 4]", "[1]", "\"\"", "1023", "1024",
-    "85.0", "150", "1e6", "1.0000001", "0.5", "3.4e38", "-3.5e38",
+    "1e30",
+    "-1e30",
+    "1e308",
+    "-1e308",
+    "1e-320",
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "Infinity",
+    "0",
+    "-0",
+    "-1",
+    "0.0",
+    "1",
+    "2",
+    "4294967296",
+    "18446744073709551616",
+    "9e18",
+    "1e7",
+    "\"abc\"",
+    "true",
+    "null",
+    "[]",
+    "{}",
+    "[1, 2, 3, 4]",
+    "[1]",
+    "\"\"",
+    "1023",
+    "1024",
+    "85.0",
+    "150",
+    "1e6",
+    "1.0000001",
+    "0.5",
+    "3.4e38",
+    "-3.5e38",
 ];
 
 /// Lines that change a document's structure.
@@ -182,7 +223,12 @@ fn apply(seed: &[u8], edits: &[Edit]) -> Vec<u8> {
             }
             Edit::Line(k, l) => {
                 let starts: Vec<usize> = std::iter::once(0)
-                    .chain(d.iter().enumerate().filter(|(_, &c)| c == b'\n').map(|(i, _)| i + 1))
+                    .chain(
+                        d.iter()
+                            .enumerate()
+                            .filter(|(_, &c)| c == b'\n')
+                            .map(|(i, _)| i + 1),
+                    )
                     .collect();
                 let at = starts[k % starts.len()];
                 let mut line = LINES[*l].as_bytes().to_vec();
@@ -214,11 +260,8 @@ fn short_log() -> Vec<u8> {
         stops: 5,
         ..Default::default()
     };
-    let (log, _) = gridfuse::robot::simulator::simulate(
-        &world,
-        &gridfuse::robot::IrModel::default(),
-        &cfg,
-    );
+    let (log, _) =
+        gridfuse::robot::simulator::simulate(&world, &gridfuse::robot::IrModel::default(), &cfg);
     let mut out = Vec::new();
     log.write_to(&mut out).unwrap();
     out
@@ -366,16 +409,14 @@ fn fuzz_model_files() {
 #[test]
 fn fuzz_calibration_files() {
     static TALLY: Tally = Tally::new("calibration");
-    let seeds = vec![
-        br#"{
+    let seeds = vec![br#"{
   "format": "gridfuse-calib/1",
   "ed": 1.0102593,
   "eb": 1.0203205,
   "umbmark": {"side_mm": 500.0, "runs_per_direction": 5, "passes": 2}
 }
 "#
-        .to_vec(),
-    ];
+    .to_vec()];
     runner()
         .run(&mutated(seeds), |doc| {
             let text = String::from_utf8_lossy(&doc);
@@ -400,16 +441,79 @@ fn fuzz_calibration_files() {
 
 /// Words of the command line, to combine at random.
 const WORDS: &[&str] = &[
-    "map", "fuse", "simulate", "bench", "compare", "world-png", "umbmark", "train",
-    "ism-eval", "local-maps", "ir-table", "--out", "--log", "--world", "--stops",
-    "--steps-per-stop", "--size", "--cell-mm", "--origin-mm", "--pim-k", "--eps",
-    "--fusion", "all", "bayes", "pim-power", "--backend", "cpu", "gpu", "auto",
-    "--clamp-belief", "0.12,0.97", "--max-memory", "4GiB", "0", "-1", "1e9", "nan",
-    "nan,nan", "inf", "100000x100000", "800x800", "0x5", "x", "--runs", "--text-scale",
-    "1000", "--seed", "18446744073709551616", "--ed", "--eb", "--slip", "--model",
-    "--calibration", "--prior", "none", "--poses", "truth", "--json", "-", "--",
-    "builtin:four_boxes", "--recalibrate-mm", "--verbose", "-v", "--help", "=",
-    "--sensor", "--count", "--px-per-mm", "--sensors", "1,2,3", "0.001", "1e-30",
+    "map",
+    "fuse",
+    "simulate",
+    "bench",
+    "compare",
+    "world-png",
+    "umbmark",
+    "train",
+    "ism-eval",
+    "local-maps",
+    "ir-table",
+    "--out",
+    "--log",
+    "--world",
+    "--stops",
+    "--steps-per-stop",
+    "--size",
+    "--cell-mm",
+    "--origin-mm",
+    "--pim-k",
+    "--eps",
+    "--fusion",
+    "all",
+    "bayes",
+    "pim-power",
+    "--backend",
+    "cpu",
+    "gpu",
+    "auto",
+    "--clamp-belief",
+    "0.12,0.97",
+    "--max-memory",
+    "4GiB",
+    "0",
+    "-1",
+    "1e9",
+    "nan",
+    "nan,nan",
+    "inf",
+    "100000x100000",
+    "800x800",
+    "0x5",
+    "x",
+    "--runs",
+    "--text-scale",
+    "1000",
+    "--seed",
+    "18446744073709551616",
+    "--ed",
+    "--eb",
+    "--slip",
+    "--model",
+    "--calibration",
+    "--prior",
+    "none",
+    "--poses",
+    "truth",
+    "--json",
+    "-",
+    "--",
+    "builtin:four_boxes",
+    "--recalibrate-mm",
+    "--verbose",
+    "-v",
+    "--help",
+    "=",
+    "--sensor",
+    "--count",
+    "--px-per-mm",
+    "--sensors",
+    "1,2,3",
+    "0.001",
+    "1e-30",
 ];
 
 /// Valid command lines to mutate.
@@ -417,13 +521,27 @@ const COMMANDS: &[&[&str]] = &[
     &["map", "--out", "o"],
     &["map", "--fusion", "all", "--size", "800x800", "--out", "o"],
     &["fuse", "--log", "run.jsonl", "--out", "o"],
-    &["fuse", "--log", "-", "--world", "builtin:four_boxes", "--out", "o"],
+    &[
+        "fuse",
+        "--log",
+        "-",
+        "--world",
+        "builtin:four_boxes",
+        "--out",
+        "o",
+    ],
     &["simulate", "--stops", "10", "--out", "r.jsonl"],
     &["bench", "--runs", "1"],
     &["compare", "a", "b", "--out", "c.png"],
     &["world-png", "--world", "w.toml", "--out", "w.png"],
     &["umbmark", "--runs", "2"],
-    &["local-maps", "--sensors", "1,2,3,4,5,6,7,8", "--out", "f.png"],
+    &[
+        "local-maps",
+        "--sensors",
+        "1,2,3,4,5,6,7,8",
+        "--out",
+        "f.png",
+    ],
 ];
 
 /// A token edit of a command line.

@@ -3,7 +3,6 @@
 //! leaves every file outside the chosen output as it was, and a refused command stays
 //! under 50 MB of memory.
 
-
 use std::collections::BTreeMap;
 use std::fs;
 use std::io::{Read, Write};
@@ -138,7 +137,11 @@ fn log_with_stop(edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
 }
 
 fn model_with(edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
-    let text = fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/ism_12_10_1.json")).unwrap();
+    let text = fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/fixtures/ism_12_10_1.json"
+    ))
+    .unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     edit(&mut v);
     serde_json::to_vec_pretty(&v).unwrap()
@@ -192,54 +195,357 @@ fn refused_cases() -> Vec<Refused> {
     };
     vec![
         // A panic: cols * rows overflowed in the truth raster, exit 101.
-        case("world 1e30", world_file("[1e30, 1e30]"), &["simulate", "--world", "w.toml", "--stops", "20", "--out", "r.jsonl"], &["w.toml:1: size_mm", "at most 100000 mm"]),
+        case(
+            "world 1e30",
+            world_file("[1e30, 1e30]"),
+            &[
+                "simulate", "--world", "w.toml", "--stops", "20", "--out", "r.jsonl",
+            ],
+            &["w.toml:1: size_mm", "at most 100000 mm"],
+        ),
         // A 40 GB allocation.
-        case("world 1e7", world_file("[1e7, 1e7]"), &["simulate", "--world", "w.toml", "--stops", "20", "--out", "r.jsonl"], &["size_mm", "100 m"]),
+        case(
+            "world 1e7",
+            world_file("[1e7, 1e7]"),
+            &[
+                "simulate", "--world", "w.toml", "--stops", "20", "--out", "r.jsonl",
+            ],
+            &["size_mm", "100 m"],
+        ),
         // 209 s and 1.5 GB for 20 stops.
-        case("world 2e6", world_file("[2e6, 2e6]"), &["map", "--world", "w.toml", "--stops", "20", "--out", "o"], &["size_mm", "100 m"]),
+        case(
+            "world 2e6",
+            world_file("[2e6, 2e6]"),
+            &["map", "--world", "w.toml", "--stops", "20", "--out", "o"],
+            &["size_mm", "100 m"],
+        ),
         // Memory crashes.
-        case("map --stops 1e8", vec![], &["map", "--stops", "100000000", "--out", "o"], &["--stops 100000000", "limit of 10000000"]),
-        case("bench --stops 1e9", vec![], &["bench", "--stops", "1000000000"], &["--stops 1000000000", "limit of 10000000"]),
-        case("bench --size 100000x100000", vec![], &["bench", "--size", "100000x100000"], &["--size 100000x100000", "400000000 cells"]),
-        case("fuse --size 20000x20000 --fusion all", with_log(vec![]), &["fuse", "--log", "run.jsonl", "--size", "20000x20000", "--fusion", "all", "--out", "o"], &["20000x20000", "5 variants", "--max-memory", "GiB"]),
-        case("map over --max-memory", vec![], &["map", "--size", "8000x8000", "--max-memory", "1GiB", "--out", "o"], &["a 8000x8000 map", "1.0 GiB (--max-memory)", "raise it with --max-memory"]),
-        case("simulate over --max-memory", vec![], &["simulate", "--stops", "9000000", "--steps-per-stop", "100", "--out", "r.jsonl"], &["--stops 9000000 --steps-per-stop 100", "--max-memory"]),
-        case("compare --text-scale 1000", vec![("a/metrics.json", b"{}".to_vec())], &["compare", "a", "--text-scale", "1000", "--out", "c.png"], &["--text-scale 1000", "limit of 16"]),
-        case("fuse --log /dev/zero", vec![], &["fuse", "--log", "/dev/zero", "--out", "o"], &["/dev/zero:1: (line)", "longer than the limit of 1.0 MiB"]),
-        case("a 2 MiB log line", vec![("big.jsonl", long_line)], &["fuse", "--log", "big.jsonl", "--out", "o"], &["big.jsonl:2: (line)", "longer than"]),
+        case(
+            "map --stops 1e8",
+            vec![],
+            &["map", "--stops", "100000000", "--out", "o"],
+            &["--stops 100000000", "limit of 10000000"],
+        ),
+        case(
+            "bench --stops 1e9",
+            vec![],
+            &["bench", "--stops", "1000000000"],
+            &["--stops 1000000000", "limit of 10000000"],
+        ),
+        case(
+            "bench --size 100000x100000",
+            vec![],
+            &["bench", "--size", "100000x100000"],
+            &["--size 100000x100000", "400000000 cells"],
+        ),
+        case(
+            "fuse --size 20000x20000 --fusion all",
+            with_log(vec![]),
+            &[
+                "fuse",
+                "--log",
+                "run.jsonl",
+                "--size",
+                "20000x20000",
+                "--fusion",
+                "all",
+                "--out",
+                "o",
+            ],
+            &["20000x20000", "5 variants", "--max-memory", "GiB"],
+        ),
+        case(
+            "map over --max-memory",
+            vec![],
+            &[
+                "map",
+                "--size",
+                "8000x8000",
+                "--max-memory",
+                "1GiB",
+                "--out",
+                "o",
+            ],
+            &[
+                "a 8000x8000 map",
+                "1.0 GiB (--max-memory)",
+                "raise it with --max-memory",
+            ],
+        ),
+        case(
+            "simulate over --max-memory",
+            vec![],
+            &[
+                "simulate",
+                "--stops",
+                "9000000",
+                "--steps-per-stop",
+                "100",
+                "--out",
+                "r.jsonl",
+            ],
+            &["--stops 9000000 --steps-per-stop 100", "--max-memory"],
+        ),
+        case(
+            "compare --text-scale 1000",
+            vec![("a/metrics.json", b"{}".to_vec())],
+            &["compare", "a", "--text-scale", "1000", "--out", "c.png"],
+            &["--text-scale 1000", "limit of 16"],
+        ),
+        case(
+            "fuse --log /dev/zero",
+            vec![],
+            &["fuse", "--log", "/dev/zero", "--out", "o"],
+            &["/dev/zero:1: (line)", "longer than the limit of 1.0 MiB"],
+        ),
+        case(
+            "a 2 MiB log line",
+            vec![("big.jsonl", long_line)],
+            &["fuse", "--log", "big.jsonl", "--out", "o"],
+            &["big.jsonl:2: (line)", "longer than"],
+        ),
         // Hangs.
-        case("simulate --steps-per-stop 1e9", vec![], &["simulate", "--steps-per-stop", "1000000000", "--out", "r.jsonl"], &["--steps-per-stop 1000000000", "limit of 10000"]),
-        case("200001 obstacles", vec![("w.toml", {
-            let mut t = String::from("size_mm = [800.0, 800.0]\nstart = { pose = [400.0, 400.0, 90.0] }\n");
-            for i in 0..200_001 {
-                t.push_str(&format!("[[circle]]\ncenter = [{}.5, 50.0]\nradius_mm = 0.1\n", i % 700));
-            }
-            t.into_bytes()
-        })], &["world-png", "--world", "w.toml", "--out", "w.png"], &["limit of 200000 obstacles"]),
+        case(
+            "simulate --steps-per-stop 1e9",
+            vec![],
+            &[
+                "simulate",
+                "--steps-per-stop",
+                "1000000000",
+                "--out",
+                "r.jsonl",
+            ],
+            &["--steps-per-stop 1000000000", "limit of 10000"],
+        ),
+        case(
+            "200001 obstacles",
+            vec![("w.toml", {
+                let mut t = String::from(
+                    "size_mm = [800.0, 800.0]\nstart = { pose = [400.0, 400.0, 90.0] }\n",
+                );
+                for i in 0..200_001 {
+                    t.push_str(&format!(
+                        "[[circle]]\ncenter = [{}.5, 50.0]\nradius_mm = 0.1\n",
+                        i % 700
+                    ));
+                }
+                t.into_bytes()
+            })],
+            &["world-png", "--world", "w.toml", "--out", "w.png"],
+            &["limit of 200000 obstacles"],
+        ),
         // Data loss.
-        case("fuse --log D/run.jsonl --out D", vec![("D/run.jsonl", small_log()), ("D/notes.txt", b"mine".to_vec())], &["fuse", "--log", "D/run.jsonl", "--out", "D"], &["--out D contains the input D/run.jsonl"]),
-        case("--out a folder gridfuse did not write", vec![("D/run.jsonl", small_log()), ("D/notes.txt", b"mine".to_vec())], &["fuse", "--log", "run.jsonl", "--out", "D"], &["refusing to replace D", "notes.txt"]),
-        case("--out a folder without run.jsonl", vec![("D/thesis.tex", b"mine".to_vec()), ("run.jsonl", small_log())], &["fuse", "--log", "run.jsonl", "--out", "D"], &["refusing to replace D", "not a gridfuse output folder"]),
-        case("--out equal to an input file", vec![("c.json", CALIB_OK.as_bytes().to_vec())], &["simulate", "--calibration", "c.json", "--stops", "3", "--out", "c.json"], &["--out c.json is the input c.json"]),
-        case("compare --out onto an input map", vec![("a/metrics.json", b"{}".to_vec()), ("a/map.png", vec![0u8; 10])], &["compare", "a", "--out", "a/map.png"], &["is the input a/map.png"]),
-        case("--out -, a folder", with_log(vec![]), &["fuse", "--log", "run.jsonl", "--out", "-"], &["cannot take an output folder"]),
+        case(
+            "fuse --log D/run.jsonl --out D",
+            vec![
+                ("D/run.jsonl", small_log()),
+                ("D/notes.txt", b"mine".to_vec()),
+            ],
+            &["fuse", "--log", "D/run.jsonl", "--out", "D"],
+            &["--out D contains the input D/run.jsonl"],
+        ),
+        case(
+            "--out a folder gridfuse did not write",
+            vec![
+                ("D/run.jsonl", small_log()),
+                ("D/notes.txt", b"mine".to_vec()),
+            ],
+            &["fuse", "--log", "run.jsonl", "--out", "D"],
+            &["refusing to replace D", "notes.txt"],
+        ),
+        case(
+            "--out a folder without run.jsonl",
+            vec![
+                ("D/thesis.tex", b"mine".to_vec()),
+                ("run.jsonl", small_log()),
+            ],
+            &["fuse", "--log", "run.jsonl", "--out", "D"],
+            &["refusing to replace D", "not a gridfuse output folder"],
+        ),
+        case(
+            "--out equal to an input file",
+            vec![("c.json", CALIB_OK.as_bytes().to_vec())],
+            &[
+                "simulate",
+                "--calibration",
+                "c.json",
+                "--stops",
+                "3",
+                "--out",
+                "c.json",
+            ],
+            &["--out c.json is the input c.json"],
+        ),
+        case(
+            "compare --out onto an input map",
+            vec![
+                ("a/metrics.json", b"{}".to_vec()),
+                ("a/map.png", vec![0u8; 10]),
+            ],
+            &["compare", "a", "--out", "a/map.png"],
+            &["is the input a/map.png"],
+        ),
+        case(
+            "--out -, a folder",
+            with_log(vec![]),
+            &["fuse", "--log", "run.jsonl", "--out", "-"],
+            &["cannot take an output folder"],
+        ),
         // Bad output with exit 0.
-        case("calibration ed = 1e308", vec![("c.json", b"{\n\"format\": \"gridfuse-calib/1\",\n\"ed\": 1e308,\n\"eb\": 1.0\n}\n".to_vec())], &["simulate", "--calibration", "c.json", "--stops", "3", "--out", "r.jsonl"], &["c.json:3: ed:", "[0.5, 2]"]),
-        case("--pim-k 150", with_log(vec![]), &["fuse", "--log", "run.jsonl", "--fusion", "pim-power", "--pim-k", "150", "--out", "o"], &["--pim-k must be in [0.1, 10]", "150"]),
-        case("--eps 1e-30", with_log(vec![]), &["fuse", "--log", "run.jsonl", "--eps", "1e-30", "--out", "o"], &["--eps must be in [0.000001, 0.5)"]),
-        case("a pose of 1e300", vec![("run.jsonl", log_with_stop(|v| v["odom_pose"][0] = 1e300.into()))], &["fuse", "--log", "run.jsonl", "--out", "o"], &["run.jsonl:2: odom_pose:", "within ±1e6"]),
-        case("model radius_mm = 1e30", vec![("m.json", model_with(|v| v["radius_mm"] = 1e30.into()))], &["map", "--model", "m.json", "--stops", "5", "--out", "o"], &["m.json:", ": radius_mm: the local-map radius must be positive, in [1, 1000] mm"]),
-        case("model weight 3e38", vec![("m.json", model_with(|v| v["w1"][0][0] = 3e38.into()))], &["map", "--model", "m.json", "--stops", "5", "--out", "o"], &["w1[0][0]", "±1e4"]),
-        case("--ed 1e308", vec![], &["simulate", "--ed", "1e308", "--stops", "3", "--out", "r.jsonl"], &["wheel parameter ed", "[0.5, 2]"]),
+        case(
+            "calibration ed = 1e308",
+            vec![(
+                "c.json",
+                b"{\n\"format\": \"gridfuse-calib/1\",\n\"ed\": 1e308,\n\"eb\": 1.0\n}\n".to_vec(),
+            )],
+            &[
+                "simulate",
+                "--calibration",
+                "c.json",
+                "--stops",
+                "3",
+                "--out",
+                "r.jsonl",
+            ],
+            &["c.json:3: ed:", "[0.5, 2]"],
+        ),
+        case(
+            "--pim-k 150",
+            with_log(vec![]),
+            &[
+                "fuse",
+                "--log",
+                "run.jsonl",
+                "--fusion",
+                "pim-power",
+                "--pim-k",
+                "150",
+                "--out",
+                "o",
+            ],
+            &["--pim-k must be in [0.1, 10]", "150"],
+        ),
+        case(
+            "--eps 1e-30",
+            with_log(vec![]),
+            &["fuse", "--log", "run.jsonl", "--eps", "1e-30", "--out", "o"],
+            &["--eps must be in [0.000001, 0.5)"],
+        ),
+        case(
+            "a pose of 1e300",
+            vec![(
+                "run.jsonl",
+                log_with_stop(|v| v["odom_pose"][0] = 1e300.into()),
+            )],
+            &["fuse", "--log", "run.jsonl", "--out", "o"],
+            &["run.jsonl:2: odom_pose:", "within ±1e6"],
+        ),
+        case(
+            "model radius_mm = 1e30",
+            vec![("m.json", model_with(|v| v["radius_mm"] = 1e30.into()))],
+            &["map", "--model", "m.json", "--stops", "5", "--out", "o"],
+            &[
+                "m.json:",
+                ": radius_mm: the local-map radius must be positive, in [1, 1000] mm",
+            ],
+        ),
+        case(
+            "model weight 3e38",
+            vec![("m.json", model_with(|v| v["w1"][0][0] = 3e38.into()))],
+            &["map", "--model", "m.json", "--stops", "5", "--out", "o"],
+            &["w1[0][0]", "±1e4"],
+        ),
+        case(
+            "--ed 1e308",
+            vec![],
+            &[
+                "simulate", "--ed", "1e308", "--stops", "3", "--out", "r.jsonl",
+            ],
+            &["wheel parameter ed", "[0.5, 2]"],
+        ),
         // Wrong or missing messages.
-        Refused { not: vec!["--size 800000"], ..case("--cell-mm 0.001", vec![], &["map", "--cell-mm", "0.001", "--stops", "5", "--out", "o"], &["--cell-mm 0.001 over the world's extent 800 x 800 mm", "limit of 400000000 cells"]) },
-        Refused { not: vec![".part", ".o."], ..case("--origin-mm nan,nan", vec![], &["map", "--origin-mm", "nan,nan", "--stops", "5", "--out", "o"], &["--origin-mm must be two finite numbers", "nan,nan"]) },
-        case("4 items in start.pose", vec![("w.toml", WORLD_OK.replace("150.0, 0.0]", "150.0, 0.0, 5.0]").into_bytes())], &["simulate", "--world", "w.toml", "--stops", "3", "--out", "r.jsonl"], &["w.toml:2: start", "invalid length 4, expected 3 numbers"]),
-        case("3 items in a wall's end", vec![("w.toml", format!("{WORLD_OK}[[wall]]\nfrom = [10.0, 10.0, 1.0]\nto = [200.0, 10.0]\n").into_bytes())], &["world-png", "--world", "w.toml", "--out", "w.png"], &["w.toml:7: from", "invalid length 3, expected 2 numbers"]),
-        case("4 items in odom_pose", vec![("run.jsonl", log_with_stop(|v| v["odom_pose"] = serde_json::json!([1.0, 2.0, 3.0, 4.0])))], &["fuse", "--log", "run.jsonl", "--out", "o"], &["run.jsonl:2: odom_pose"]),
-        case("\"bumps\": \"abc\"", vec![("run.jsonl", log_with_stop(|v| v["bumps"] = "abc".into()))], &["fuse", "--log", "run.jsonl", "--out", "o"], &["run.jsonl:2: bumps: must be a whole number", "\"abc\""]),
-        case("\"bumps\": 2^32", vec![("run.jsonl", log_with_stop(|v| v["bumps"] = 4294967296u64.into()))], &["fuse", "--log", "run.jsonl", "--out", "o"], &["run.jsonl:2: bumps"]),
-        case("bench --runs 0", vec![], &["bench", "--runs", "0"], &["--runs 0"]),
+        Refused {
+            not: vec!["--size 800000"],
+            ..case(
+                "--cell-mm 0.001",
+                vec![],
+                &["map", "--cell-mm", "0.001", "--stops", "5", "--out", "o"],
+                &[
+                    "--cell-mm 0.001 over the world's extent 800 x 800 mm",
+                    "limit of 400000000 cells",
+                ],
+            )
+        },
+        Refused {
+            not: vec![".part", ".o."],
+            ..case(
+                "--origin-mm nan,nan",
+                vec![],
+                &[
+                    "map",
+                    "--origin-mm",
+                    "nan,nan",
+                    "--stops",
+                    "5",
+                    "--out",
+                    "o",
+                ],
+                &["--origin-mm must be two finite numbers", "nan,nan"],
+            )
+        },
+        case(
+            "4 items in start.pose",
+            vec![(
+                "w.toml",
+                WORLD_OK
+                    .replace("150.0, 0.0]", "150.0, 0.0, 5.0]")
+                    .into_bytes(),
+            )],
+            &[
+                "simulate", "--world", "w.toml", "--stops", "3", "--out", "r.jsonl",
+            ],
+            &["w.toml:2: start", "invalid length 4, expected 3 numbers"],
+        ),
+        case(
+            "3 items in a wall's end",
+            vec![(
+                "w.toml",
+                format!("{WORLD_OK}[[wall]]\nfrom = [10.0, 10.0, 1.0]\nto = [200.0, 10.0]\n")
+                    .into_bytes(),
+            )],
+            &["world-png", "--world", "w.toml", "--out", "w.png"],
+            &["w.toml:7: from", "invalid length 3, expected 2 numbers"],
+        ),
+        case(
+            "4 items in odom_pose",
+            vec![(
+                "run.jsonl",
+                log_with_stop(|v| v["odom_pose"] = serde_json::json!([1.0, 2.0, 3.0, 4.0])),
+            )],
+            &["fuse", "--log", "run.jsonl", "--out", "o"],
+            &["run.jsonl:2: odom_pose"],
+        ),
+        case(
+            "\"bumps\": \"abc\"",
+            vec![("run.jsonl", log_with_stop(|v| v["bumps"] = "abc".into()))],
+            &["fuse", "--log", "run.jsonl", "--out", "o"],
+            &["run.jsonl:2: bumps: must be a whole number", "\"abc\""],
+        ),
+        case(
+            "\"bumps\": 2^32",
+            vec![(
+                "run.jsonl",
+                log_with_stop(|v| v["bumps"] = 4294967296u64.into()),
+            )],
+            &["fuse", "--log", "run.jsonl", "--out", "o"],
+            &["run.jsonl:2: bumps"],
+        ),
+        case(
+            "bench --runs 0",
+            vec![],
+            &["bench", "--runs", "0"],
+            &["--runs 0"],
+        ),
     ]
 }
 
@@ -287,7 +593,12 @@ fn every_case_of_the_issue_is_refused_cleanly() {
             why.push(format!("peak memory {} KiB", o.max_rss_kib));
         }
         if !why.is_empty() {
-            failures.push(format!("{}: {} — stderr: {}", c.name, why.join("; "), o.stderr.trim()));
+            failures.push(format!(
+                "{}: {} — stderr: {}",
+                c.name,
+                why.join("; "),
+                o.stderr.trim()
+            ));
         }
     }
     assert!(failures.is_empty(), "\n{}", failures.join("\n"));
@@ -311,7 +622,10 @@ fn special_files_are_never_replaced() {
     let d = tmp.path();
     let c = |p: &Path| std::ffi::CString::new(p.to_str().unwrap()).unwrap();
     // SAFETY: plain libc calls on paths in our own temporary folder.
-    assert_eq!(unsafe { libc::mkfifo(c(&d.join("pipe")).as_ptr(), 0o644) }, 0);
+    assert_eq!(
+        unsafe { libc::mkfifo(c(&d.join("pipe")).as_ptr(), 0o644) },
+        0
+    );
     let root = unsafe { libc::geteuid() } == 0;
     if root {
         let dev = libc::makedev(1, 3); // what /dev/null is
@@ -352,18 +666,30 @@ fn a_log_from_a_pipe_or_stdin_is_read_once_and_copied_exactly() {
         );
         assert_eq!(o.code, 0, "{how}: {o:?}");
         assert!(o.stdout.contains("fused"), "{how}: {}", o.stdout);
-        assert_eq!(fs::read(tmp.path().join("o/run.jsonl")).unwrap(), log, "{how}");
+        assert_eq!(
+            fs::read(tmp.path().join("o/run.jsonl")).unwrap(),
+            log,
+            "{how}"
+        );
     }
 }
 
 #[test]
 fn simulate_to_stdout_writes_the_log_there() {
     let tmp = tempfile::tempdir().unwrap();
-    let o = run_in(tmp.path(), &["simulate", "--stops", "4", "--out", "-"], None);
+    let o = run_in(
+        tmp.path(),
+        &["simulate", "--stops", "4", "--out", "-"],
+        None,
+    );
     assert_eq!(o.code, 0, "{o:?}");
     let log = gridfuse::runlog::RunLog::read(o.stdout.as_bytes(), Path::new("-")).unwrap();
     assert_eq!(log.stops.len(), 4);
-    assert!(o.stderr.contains("four_boxes: 4 stops"), "summary on stderr: {}", o.stderr);
+    assert!(
+        o.stderr.contains("four_boxes: 4 stops"),
+        "summary on stderr: {}",
+        o.stderr
+    );
     assert!(snapshot(tmp.path()).is_empty());
 }
 
@@ -375,7 +701,17 @@ fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
     let tmp = tempfile::tempdir().unwrap();
     let o = run_in(
         tmp.path(),
-        &["map", "--stops", "5", "--size", "600000x2", "--backend", "auto", "--out", "o"],
+        &[
+            "map",
+            "--stops",
+            "5",
+            "--size",
+            "600000x2",
+            "--backend",
+            "auto",
+            "--out",
+            "o",
+        ],
         None,
     );
     assert_eq!(o.code, 0, "{o:?}");
@@ -383,11 +719,25 @@ fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
     assert!(o.stdout.contains("on cpu"), "{}", o.stdout);
     let o = run_in(
         tmp.path(),
-        &["map", "--stops", "5", "--size", "600000x2", "--backend", "gpu", "--out", "g"],
+        &[
+            "map",
+            "--stops",
+            "5",
+            "--size",
+            "600000x2",
+            "--backend",
+            "gpu",
+            "--out",
+            "g",
+        ],
         None,
     );
     assert_eq!(o.code, 1, "{o:?}");
-    assert!(!o.stdout.contains("5 stops"), "refused before simulating: {}", o.stdout);
+    assert!(
+        !o.stdout.contains("5 stops"),
+        "refused before simulating: {}",
+        o.stdout
+    );
     assert!(!tmp.path().join("g").exists());
 }
 
@@ -425,13 +775,17 @@ fn the_gpu_is_never_handed_a_value_it_prints_as_a_struct() {
         theta_rad: 0.0,
         sensors: [0.0; 8],
     };
-    let e = m.fuse(&mut map, &model.network, &params, &[stop]).unwrap_err().to_string();
+    let e = m
+        .fuse(&mut map, &model.network, &params, &[stop])
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("stop 0") && !e.contains("MapStop {"), "{e}");
 }
 
 fn common_gpu() -> Option<&'static gridfuse::gpu::GpuContext> {
     static CTX: std::sync::OnceLock<Option<gridfuse::gpu::GpuContext>> = std::sync::OnceLock::new();
-    CTX.get_or_init(|| gridfuse::gpu::GpuContext::new(false).ok()).as_ref()
+    CTX.get_or_init(|| gridfuse::gpu::GpuContext::new(false).ok())
+        .as_ref()
 }
 
 #[test]
@@ -483,10 +837,17 @@ fn the_next_run_recovers_an_interrupted_commit_and_cleans_debris() {
     fs::create_dir(tmp.path().join(".k.partLIVE00")).unwrap();
     let live = fs::File::open(tmp.path().join(".k.partLIVE00")).unwrap();
     use std::os::unix::io::AsRawFd;
-    assert_eq!(unsafe { libc::flock(live.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) }, 0);
+    assert_eq!(
+        unsafe { libc::flock(live.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) },
+        0
+    );
 
     let d = AtomicDir::create(&out).unwrap();
-    assert_eq!(fs::read(out.join("map.png")).unwrap(), b"old map", "put back before the run");
+    assert_eq!(
+        fs::read(out.join("map.png")).unwrap(),
+        b"old map",
+        "put back before the run"
+    );
     write_bytes(d.join("map.png"), b"new map").unwrap();
     d.commit().unwrap();
     assert_eq!(fs::read(out.join("map.png")).unwrap(), b"new map");
@@ -495,7 +856,10 @@ fn the_next_run_recovers_an_interrupted_commit_and_cleans_debris() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     left.sort();
-    assert_eq!(left, [".k.part1.partAAAAAA", ".k.partLIVE00", ".kk.tmpBBBBBB", "k"]);
+    assert_eq!(
+        left,
+        [".k.part1.partAAAAAA", ".k.partLIVE00", ".kk.tmpBBBBBB", "k"]
+    );
     drop(live);
     // A single file's stale temporaries go on its next write.
     fs::write(tmp.path().join(".f.txt.tmpOLD123"), b"half").unwrap();
@@ -513,7 +877,17 @@ fn only_folders_gridfuse_wrote_are_replaced() {
     let fuse = |out: &str| {
         run_in(
             tmp.path(),
-            &["fuse", "--log", "run.jsonl", "--backend", "cpu", "--size", "200x200", "--out", out],
+            &[
+                "fuse",
+                "--log",
+                "run.jsonl",
+                "--backend",
+                "cpu",
+                "--size",
+                "200x200",
+                "--out",
+                out,
+            ],
             None,
         )
     };
@@ -522,8 +896,15 @@ fn only_folders_gridfuse_wrote_are_replaced() {
     fs::write(tmp.path().join("o/metrics.json"), b"{\"edited\": true}").unwrap();
     let o = fuse("o");
     assert_eq!(o.code, 1);
-    assert!(o.stderr.contains("metrics.json was changed"), "{}", o.stderr);
-    assert_eq!(fs::read(tmp.path().join("o/metrics.json")).unwrap(), b"{\"edited\": true}");
+    assert!(
+        o.stderr.contains("metrics.json was changed"),
+        "{}",
+        o.stderr
+    );
+    assert_eq!(
+        fs::read(tmp.path().join("o/metrics.json")).unwrap(),
+        b"{\"edited\": true}"
+    );
     // An output written before manifests existed (run.jsonl and map files only).
     let legacy = tmp.path().join("legacy");
     fs::create_dir_all(legacy.join("bayes")).unwrap();

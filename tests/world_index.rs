@@ -29,10 +29,7 @@ fn random_world(rng: &mut ChaCha8Rng, n: usize) -> World {
         ShapeKind::wall([0.0, size[1]], [0.0, 0.0], 10.0),
     ];
     while shapes.len() < n {
-        let c = [
-            rng.gen_range(0.0..size[0]),
-            rng.gen_range(0.0..size[1]),
-        ];
+        let c = [rng.gen_range(0.0..size[0]), rng.gen_range(0.0..size[1])];
         let k = match rng.gen_range(0..6) {
             0 | 1 => ShapeKind::Circle {
                 center: c,
@@ -71,7 +68,12 @@ fn random_world(rng: &mut ChaCha8Rng, n: usize) -> World {
         .enumerate()
         .map(|(i, k)| shape(k, i))
         .collect();
-    World::from_shapes("random", size, Pose::new(size[0] / 2.0, size[1] / 2.0, 0.0), shapes)
+    World::from_shapes(
+        "random",
+        size,
+        Pose::new(size[0] / 2.0, size[1] / 2.0, 0.0),
+        shapes,
+    )
 }
 
 /// A random query point: anywhere in and around the world, on an obstacle's centre,
@@ -122,7 +124,10 @@ fn index_answers_equal_the_linear_scan_on_random_worlds() {
             };
             let got = w.ray_cast(o, d, max);
             let want = w.ray_cast_linear(o, d, max);
-            assert_eq!(got, want, "round {round}: ray from {o:?} dir {d:?} max {max}");
+            assert_eq!(
+                got, want,
+                "round {round}: ray from {o:?} dir {d:?} max {max}"
+            );
             hits += usize::from(got.is_some());
 
             let p = random_point(&mut rng, &w);
@@ -135,10 +140,17 @@ fn index_answers_equal_the_linear_scan_on_random_worlds() {
                 && p[0] + r <= w.size_mm[0]
                 && p[1] + r <= w.size_mm[1]
                 && w.shapes.iter().all(|s| s.kind.signed_distance(p) >= r);
-            assert_eq!(w.disc_fits(p[0], p[1], r), fits, "round {round}: disc {p:?} r {r}");
+            assert_eq!(
+                w.disc_fits(p[0], p[1], r),
+                fits,
+                "round {round}: disc {p:?} r {r}"
+            );
         }
     }
-    assert!(hits > 20_000, "the rays must hit things to test anything: {hits}");
+    assert!(
+        hits > 20_000,
+        "the rays must hit things to test anything: {hits}"
+    );
 }
 
 #[test]
@@ -169,7 +181,10 @@ fn ties_go_to_the_lowest_index_and_odd_rays_match() {
     let w = World::from_shapes("ties", [1000.0, 1000.0], Pose::default(), shapes);
     let hit = w.ray_cast([100.0, 500.0], [1.0, 0.0], 1000.0).unwrap();
     assert_eq!(hit.shape, 0);
-    assert_eq!(Some(hit), w.ray_cast_linear([100.0, 500.0], [1.0, 0.0], 1000.0));
+    assert_eq!(
+        Some(hit),
+        w.ray_cast_linear([100.0, 500.0], [1.0, 0.0], 1000.0)
+    );
     // Along the boxes' shared top face, from outside the world, zero and non-finite
     // directions, negative and infinite ranges.
     for (o, d, max) in [
@@ -182,9 +197,18 @@ fn ties_go_to_the_lowest_index_and_odd_rays_match() {
         ([f64::INFINITY, 500.0], [1.0, 0.0], 100.0),
         ([-1e300, 500.0], [1.0, 0.0], f64::INFINITY),
     ] {
-        assert_eq!(w.ray_cast(o, d, max), w.ray_cast_linear(o, d, max), "{o:?} {d:?} {max}");
+        assert_eq!(
+            w.ray_cast(o, d, max),
+            w.ray_cast_linear(o, d, max),
+            "{o:?} {d:?} {max}"
+        );
     }
-    for p in [[f64::NAN, 1.0], [f64::INFINITY, 100.0], [60.0, 110.0], [500.0, 520.0]] {
+    for p in [
+        [f64::NAN, 1.0],
+        [f64::INFINITY, 100.0],
+        [60.0, 110.0],
+        [500.0, 520.0],
+    ] {
         assert_eq!(
             w.in_obstacle(p),
             w.shapes.iter().any(|s| s.kind.contains(p)),
@@ -199,7 +223,7 @@ fn a_changed_shape_list_is_noticed() {
     let mut w = random_world(&mut rng, 100);
     let probe = ([w.size_mm[0] / 2.0, 20.0], [0.0, 1.0]);
     let _ = w.ray_cast(probe.0, probe.1, 5000.0); // builds the index
-    // A new obstacle right in front of the probe: a grown list is scanned.
+                                                  // A new obstacle right in front of the probe: a grown list is scanned.
     w.shapes.push(shape(
         ShapeKind::Circle {
             center: [probe.0[0], 60.0],
@@ -240,7 +264,8 @@ fn many_obstacles_world() -> World {
                 break 'grid;
             }
             let x = 40.0 + 80.0 * f64::from(i % 100) + rng.gen_range(-10.0..10.0);
-            let y = 40.0 + 80.0 * f64::from(j) + rng.gen_range(-10.0..10.0) + f64::from(i / 100) * 40.0;
+            let y =
+                40.0 + 80.0 * f64::from(j) + rng.gen_range(-10.0..10.0) + f64::from(i / 100) * 40.0;
             if (x - 4040.0).abs() < 60.0 && (y - 4040.0).abs() < 60.0 {
                 continue;
             }
@@ -275,9 +300,15 @@ fn ten_thousand_obstacles_simulate_100_stops_in_under_a_second() {
     let (log, summary) = simulate(&w, &IrModel::default(), &cfg);
     let secs = t.elapsed().as_secs_f64();
     assert_eq!(log.stops.len(), 100);
-    assert!(summary.bumps > 0, "the robot must meet obstacles to test anything");
+    assert!(
+        summary.bumps > 0,
+        "the robot must meet obstacles to test anything"
+    );
     // A linear scan took 10 s for 9,471 circles (issue 10); the index ~0.03 s here.
-    assert!(secs < 1.0, "100 stops among 10 000 obstacles took {secs:.2} s");
+    assert!(
+        secs < 1.0,
+        "100 stops among 10 000 obstacles took {secs:.2} s"
+    );
 }
 
 #[test]

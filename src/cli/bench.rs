@@ -166,7 +166,10 @@ pub fn run(a: Args) -> Result<()> {
     let (cols, rows) = a.size;
     limits::check_map_cells(&format!("--size {cols}x{rows}"), cols, rows)?;
     let est = limits::BASE_BYTES
-        .saturating_add(limits::bytes(&[limits::cells(cols, rows), BENCH_BYTES_PER_CELL]))
+        .saturating_add(limits::bytes(&[
+            limits::cells(cols, rows),
+            BENCH_BYTES_PER_CELL,
+        ]))
         .saturating_add(limits::bytes(&[
             a.stops as u64,
             std::mem::size_of::<MapStop>() as u64,

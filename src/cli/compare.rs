@@ -12,9 +12,9 @@ use std::path::{Path, PathBuf};
 use clap::Args as ClapArgs;
 use serde_json::Value;
 
+use crate::limits;
 use crate::output::figure::{self, Panel, Table};
 use crate::output::grey::GreyImage;
-use crate::limits;
 use crate::output::png;
 use crate::{Error, Result};
 
@@ -121,14 +121,19 @@ pub fn check_memory(
     let (fw, fh) = figure::figure_size(&with_labels, Some(&table), text_scale);
     let px: Vec<u64> = dims.iter().map(|&(w, h)| limits::cells(w, h)).collect();
     let decode = px.iter().copied().max().unwrap_or(0).saturating_mul(10);
-    let kept = px.iter().fold(0u64, |a, &p| a.saturating_add(p.saturating_mul(2)));
+    let kept = px
+        .iter()
+        .fold(0u64, |a, &p| a.saturating_add(p.saturating_mul(2)));
     let fig = limits::bytes(&[limits::cells(fw, fh), 3]);
     let est = limits::BASE_BYTES
         .saturating_add(decode)
         .saturating_add(kept)
         .saturating_add(fig);
     let what = match text_scale {
-        Some(s) => format!("a {fw}x{fh} figure of {} maps (--text-scale {s})", dims.len()),
+        Some(s) => format!(
+            "a {fw}x{fh} figure of {} maps (--text-scale {s})",
+            dims.len()
+        ),
         None => format!("a {fw}x{fh} figure of {} maps", dims.len()),
     };
     budget.check(&what, est, "compare fewer or smaller maps")

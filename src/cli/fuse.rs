@@ -38,10 +38,14 @@ pub fn run(a: Args) -> Result<()> {
     let options = a.map.options(world.as_ref())?;
     a.map.check_memory(&options, world.is_some(), 0)?;
     a.map.load_model()?;
-    let inputs: Vec<&Path> = [Some(a.log.as_path()), a.world.as_deref(), a.map.model.as_deref()]
-        .into_iter()
-        .flatten()
-        .collect();
+    let inputs: Vec<&Path> = [
+        Some(a.log.as_path()),
+        a.world.as_deref(),
+        a.map.model.as_deref(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     check_not_input("--out", &a.out, &inputs)?;
     AtomicDir::check_target(&a.out)?;
     // The log and the maps share the budget.

@@ -51,6 +51,14 @@ pub fn run(a: Args) -> Result<()> {
     if a.samples == 0 {
         return Err(Error::Usage("--samples must be at least 1".into()));
     }
+    crate::limits::check_count("--samples", a.samples as u64, 1_000_000)?;
+    let rows = (a.to - a.from) / a.step;
+    if !(rows.is_finite() && rows <= 100_000.0) {
+        return Err(Error::Usage(format!(
+            "--from {} --to {} --step {} gives more than the limit of 100000 rows (a fixed limit of gridfuse)",
+            a.from, a.to, a.step
+        )));
+    }
     let refl = World::builtin_material(&a.material).ok_or_else(|| {
         Error::Usage(format!(
             "unknown material {:?} (wood, polystyrene)",

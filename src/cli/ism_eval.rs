@@ -35,6 +35,13 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(a: Args) -> Result<()> {
+    crate::limits::check_count("--positions", a.positions as u64, 1_000_000)?;
+    crate::limits::check_count("--points", a.points as u64, 100_000)?;
+    crate::limits::check_count(
+        "--positions × --points",
+        (a.positions as u64).saturating_mul(a.points as u64),
+        100_000_000,
+    )?;
     let model = Model::load_or_default(a.model.as_deref())?;
     let world = World::load_or_builtin(Some(&a.world))?;
     let cfg = EvalConfig {

@@ -80,6 +80,7 @@ pub fn parse_sensors(s: &str) -> Result<[f32; N_SENSORS]> {
 
 /// Runs the command.
 pub fn run(a: Args) -> Result<()> {
+    crate::limits::check_count("--count", a.count as u64, 1000)?;
     let model = Model::load_or_default(a.model.as_deref())?;
     if let Some(px) = a.px_per_mm {
         if !(px.is_finite() && px > 0.0 && px <= 20.0) {

@@ -84,14 +84,20 @@ impl MapArgs {
             o.cols,
             o.rows,
             if o.variants.len() > 1 {
-                format!(" with {} variants (--fusion {})", o.variants.len(), self.fusion)
+                format!(
+                    " with {} variants (--fusion {})",
+                    o.variants.len(),
+                    self.fusion
+                )
             } else {
                 String::new()
             }
         );
-        self.memory
-            .budget()
-            .check(&what, est, "use larger cells (--cell-mm) or a smaller --size")
+        self.memory.budget().check(
+            &what,
+            est,
+            "use larger cells (--cell-mm) or a smaller --size",
+        )
     }
 
     /// The model: `--model` or the shipped default.
@@ -170,8 +176,10 @@ impl MapArgs {
                         limits::MAX_MAP_CELLS
                     ))
                 };
-                let c = limits::cells_along(w.size_mm[0], self.cell_mm as f64).ok_or_else(too_big)?;
-                let r = limits::cells_along(w.size_mm[1], self.cell_mm as f64).ok_or_else(too_big)?;
+                let c =
+                    limits::cells_along(w.size_mm[0], self.cell_mm as f64).ok_or_else(too_big)?;
+                let r =
+                    limits::cells_along(w.size_mm[1], self.cell_mm as f64).ok_or_else(too_big)?;
                 limits::check_map_cells(&what, c, r)?;
                 (c, r)
             }

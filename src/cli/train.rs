@@ -99,6 +99,10 @@ pub fn run(a: Args) -> Result<()> {
             "--points-per-pattern must be at least 1".into(),
         ));
     }
+    // The training set holds positions × headings × points patterns.
+    crate::limits::check_count("--headings", a.headings as u64, 3600)?;
+    crate::limits::check_count("--points-per-pattern", a.points_per_pattern as u64, 100_000)?;
+    crate::limits::check_count("--block", a.block as u64, 100_000_000)?;
     if !(a.target_mse.is_finite() && a.target_mse >= 0.0) {
         return Err(Error::Usage(format!(
             "--target-mse must be a number >= 0, got {}",

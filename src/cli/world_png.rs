@@ -39,7 +39,10 @@ pub fn run(a: Args) -> Result<()> {
     let est = crate::limits::BASE_BYTES
         .saturating_add(crate::limits::bytes(&[crate::limits::cells(cols, rows), 3]));
     a.memory.budget().check(
-        &format!("--cell-mm {} ({cols}x{rows} pixels for {})", a.cell_mm, world.name),
+        &format!(
+            "--cell-mm {} ({cols}x{rows} pixels for {})",
+            a.cell_mm, world.name
+        ),
         est,
         "use a larger --cell-mm",
     )?;

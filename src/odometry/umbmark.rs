@@ -128,6 +128,15 @@ impl UmbmarkConfig {
         if self.passes == 0 {
             return Err(Error::Usage("passes must be at least 1".into()));
         }
+        crate::limits::check_count("runs", self.runs as u64, 1000)?;
+        crate::limits::check_count("passes", self.passes as u64, 10)?;
+        if self.side_mm > crate::limits::MAX_WORLD_MM {
+            return Err(Error::Usage(format!(
+                "side-mm = {}: at most {} mm (a fixed limit of gridfuse)",
+                self.side_mm,
+                crate::limits::MAX_WORLD_MM
+            )));
+        }
         if !(1..=10_000).contains(&self.max_step_counts) {
             return Err(Error::Usage(format!(
                 "step counts = {}: must be in 1..=10000",

@@ -218,17 +218,26 @@ pub fn check_replaceable(dir: &Path) -> Result<()> {
                     Found::File if rel == MANIFEST_FILE => {}
                     Found::File => {
                         let Some(entry) = m.files.iter().find(|e| &e.path == rel) else {
-                            return Err(refuse(dir, format!("it holds {rel}, which gridfuse did not write")));
+                            return Err(refuse(
+                                dir,
+                                format!("it holds {rel}, which gridfuse did not write"),
+                            ));
                         };
                         let (bytes, hash) = hash_file(&dir.join(rel))?;
                         if bytes != entry.bytes || hash != entry.fnv1a64 {
-                            return Err(refuse(dir, format!("{rel} was changed after gridfuse wrote it")));
+                            return Err(refuse(
+                                dir,
+                                format!("{rel} was changed after gridfuse wrote it"),
+                            ));
                         }
                     }
                     Found::Dir => {
                         let prefix = format!("{rel}/");
                         if !m.files.iter().any(|e| e.path.starts_with(&prefix)) {
-                            return Err(refuse(dir, format!("it holds the folder {rel}, which gridfuse did not write")));
+                            return Err(refuse(
+                                dir,
+                                format!("it holds the folder {rel}, which gridfuse did not write"),
+                            ));
                         }
                     }
                     Found::Other(_) => unreachable!("refused above"),
@@ -240,7 +249,8 @@ pub fn check_replaceable(dir: &Path) -> Result<()> {
             if !dir.join("run.jsonl").is_file() {
                 return Err(refuse(
                     dir,
-                    "it exists and is not a gridfuse output folder (no manifest, no run.jsonl)".into(),
+                    "it exists and is not a gridfuse output folder (no manifest, no run.jsonl)"
+                        .into(),
                 ));
             }
             for (rel, kind) in &found {
@@ -252,7 +262,10 @@ pub fn check_replaceable(dir: &Path) -> Result<()> {
                     _ => false,
                 };
                 if !ok {
-                    return Err(refuse(dir, format!("it holds {rel}, which gridfuse did not write")));
+                    return Err(refuse(
+                        dir,
+                        format!("it holds {rel}, which gridfuse did not write"),
+                    ));
                 }
             }
             Ok(())

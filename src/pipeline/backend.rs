@@ -59,7 +59,12 @@ impl Backend {
     /// whether the GPU can hold it: `auto` falls back to the CPU with a notice when the
     /// map exceeds the adapter's limits (or there is no adapter); `gpu` fails then,
     /// naming the limit.
-    pub fn open_for(choice: BackendChoice, verbose: bool, cols: usize, rows: usize) -> Result<Backend> {
+    pub fn open_for(
+        choice: BackendChoice,
+        verbose: bool,
+        cols: usize,
+        rows: usize,
+    ) -> Result<Backend> {
         let backend = Backend::open(choice, verbose)?;
         if let Backend::Gpu(m) = &backend {
             if let Err(why) = m.fits(cols, rows) {

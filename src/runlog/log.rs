@@ -12,9 +12,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
 use crate::constants::{IR_MAX, N_SENSORS};
-use crate::limits::{
-    MemoryBudget, MAX_ANGLE_DEG, MAX_COORD_MM, MAX_LOG_LINE_BYTES, MAX_STOPS,
-};
+use crate::limits::{MemoryBudget, MAX_ANGLE_DEG, MAX_COORD_MM, MAX_LOG_LINE_BYTES, MAX_STOPS};
 use crate::robot::Pose;
 use crate::{Error, Result};
 
@@ -198,7 +196,7 @@ impl RunLog {
             if line.trim().is_empty() {
                 continue;
             }
-            let v: Value = serde_json::from_str(&line)
+            let v: Value = serde_json::from_str(line)
                 .map_err(|e| Error::parse(path, n, "(line)", format!("not valid JSON: {e}")))?;
             match &header {
                 None => {
@@ -253,8 +251,9 @@ impl RunLog {
 
 /// Memory a parsed stop takes, bytes (the record, its readings, allocator slack).
 pub fn stop_bytes(s: &LogStop) -> u64 {
-    (std::mem::size_of::<LogStop>() + 64 + s.readings.len() * std::mem::size_of::<[u16; N_SENSORS]>())
-        as u64
+    (std::mem::size_of::<LogStop>()
+        + 64
+        + s.readings.len() * std::mem::size_of::<[u16; N_SENSORS]>()) as u64
 }
 
 fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
@@ -359,29 +358,29 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
         Some(Value::Bool(b)) => *b,
         Some(x) => return Err(bad("calibrated", format!("must be true or false, got {x}"))),
     };
-    let correction =
-        match obj.get("correction") {
-            None | Some(Value::Null) => None,
-            Some(c) => {
-                let a = c.as_array().filter(|a| a.len() == 3).ok_or_else(|| {
-                    bad("correction", "must be [dx_mm, dy_mm, dtheta_deg]".into())
-                })?;
-                let mut out = [0.0; 3];
-                for (k, x) in a.iter().enumerate() {
-                    let max = if k == 2 { MAX_ANGLE_DEG } else { MAX_COORD_MM };
-                    out[k] = x
-                        .as_f64()
-                        .filter(|x| x.is_finite() && x.abs() <= max)
-                        .ok_or_else(|| {
-                            bad(
-                                "correction",
-                                format!("element {k} must be a finite number within ±{max:e}, got {x}"),
-                            )
-                        })?;
-                }
-                Some(out)
+    let correction = match obj.get("correction") {
+        None | Some(Value::Null) => None,
+        Some(c) => {
+            let a = c
+                .as_array()
+                .filter(|a| a.len() == 3)
+                .ok_or_else(|| bad("correction", "must be [dx_mm, dy_mm, dtheta_deg]".into()))?;
+            let mut out = [0.0; 3];
+            for (k, x) in a.iter().enumerate() {
+                let max = if k == 2 { MAX_ANGLE_DEG } else { MAX_COORD_MM };
+                out[k] = x
+                    .as_f64()
+                    .filter(|x| x.is_finite() && x.abs() <= max)
+                    .ok_or_else(|| {
+                        bad(
+                            "correction",
+                            format!("element {k} must be a finite number within ±{max:e}, got {x}"),
+                        )
+                    })?;
             }
-        };
+            Some(out)
+        }
+    };
     let bumps = match obj.get("bumps") {
         None | Some(Value::Null) => 0,
         Some(x) => x

@@ -159,6 +159,7 @@ impl ObstacleIndex {
     /// Are all obstacles at least `radius` from `p` (signed distance ≥ radius)? Same
     /// answer as the linear scan; `None` when the disc spans so many cells that the
     /// scan is cheaper.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN answers as the scan's
     pub fn clear_of_all(&self, shapes: &[Shape], p: [f64; 2], radius: f64) -> Option<bool> {
         if !(p[0].is_finite() && p[1].is_finite() && radius.is_finite()) {
             return None;
@@ -189,6 +190,7 @@ impl ObstacleIndex {
     /// The first obstacle along `origin + t·dir`, 0 < t ≤ `max_mm`: the same hit as the
     /// linear scan (lowest t, then lowest shape index). `None` as the outer value when
     /// the inputs are not finite (the caller scans).
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // NaN ranges end the walk
     pub fn ray_cast(
         &self,
         shapes: &[Shape],
@@ -196,7 +198,7 @@ impl ObstacleIndex {
         dir: [f64; 2],
         max_mm: f64,
     ) -> Option<Option<RayHit>> {
-        if !(origin.iter().chain(dir.iter()).all(|v| v.is_finite()) && !max_mm.is_nan()) {
+        if !origin.iter().chain(dir.iter()).all(|v| v.is_finite()) || max_mm.is_nan() {
             return None;
         }
         // Clip [0, max] to the grid's box (slabs).
@@ -228,8 +230,20 @@ impl ObstacleIndex {
             cell[a] = axis_cell(at(t0, a), self.origin[a], self.cell, n[a]);
         }
         let step: [i64; 2] = [
-            if dir[0] > 0.0 { 1 } else if dir[0] < 0.0 { -1 } else { 0 },
-            if dir[1] > 0.0 { 1 } else if dir[1] < 0.0 { -1 } else { 0 },
+            if dir[0] > 0.0 {
+                1
+            } else if dir[0] < 0.0 {
+                -1
+            } else {
+                0
+            },
+            if dir[1] > 0.0 {
+                1
+            } else if dir[1] < 0.0 {
+                -1
+            } else {
+                0
+            },
         ];
         let mut best: Option<(f64, usize, [f64; 2])> = None;
         let still = step == [0, 0];

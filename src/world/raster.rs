@@ -65,7 +65,11 @@ impl TruthRaster {
         };
         let cols = crate::limits::cells_along(world.size_mm[0], cell_mm).ok_or_else(too_big)?;
         let rows = crate::limits::cells_along(world.size_mm[1], cell_mm).ok_or_else(too_big)?;
-        crate::limits::check_map_cells(&format!("{} at {cell_mm} mm cells", world.name), cols, rows)?;
+        crate::limits::check_map_cells(
+            &format!("{} at {cell_mm} mm cells", world.name),
+            cols,
+            rows,
+        )?;
         Ok((cols, rows))
     }
 

@@ -216,8 +216,7 @@ impl World {
                     format!("must be positive, got {}", s.radius_mm),
                 ));
             }
-            check_finite(&s.center.0)
-                .map_err(|m| err(&c.span(), format!("{label}.center"), m))?;
+            check_finite(&s.center.0).map_err(|m| err(&c.span(), format!("{label}.center"), m))?;
             let refl = material(&s.material, &c.span(), format!("{label}.material"))?;
             let kind = ShapeKind::Circle {
                 center: s.center.0,
