@@ -320,3 +320,48 @@ fn four_boxes_simulates_1000_stops_in_under_a_second() {
     assert_eq!(log.stops.len(), 1000);
     assert!(secs < 1.0, "1000 stops in four_boxes took {secs:.2} s");
 }
+
+#[test]
+fn a_world_of_100k_rectangles_rasterises_in_seconds() {
+    // Issue 10: world-png and map took ≈ 15 min on such a world (a linear scan per
+    // cell and per ray); the parse now dominates.
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut toml = String::from(
+        "size_mm = [20000.0, 20000.0]\nstart = { pose = [10030.0, 10030.0, 30.0] }\n",
+    );
+    let mut n = 0;
+    'grid: for i in 0..317 {
+        for j in 0..317 {
+            if n == 100_000 {
+                break 'grid;
+            }
+            let x = 30.0 + 63.0 * f64::from(i) + rng.gen_range(-5.0..5.0);
+            let y = 30.0 + 63.0 * f64::from(j) + rng.gen_range(-5.0..5.0);
+            if (x - 10030.0f64).abs() < 60.0 && (y - 10030.0f64).abs() < 60.0 {
+                continue;
+            }
+            toml.push_str(&format!(
+                "[[rect]]\ncenter = [{x:.1}, {y:.1}]\nsize = [{:.1}, {:.1}]\nangle_deg = {:.0}\n",
+                rng.gen_range(3.0..9.0),
+                rng.gen_range(3.0..9.0),
+                rng.gen_range(0.0..90.0)
+            ));
+            n += 1;
+        }
+    }
+    let t = Instant::now();
+    let w = World::parse(&toml, std::path::Path::new("rects.toml")).unwrap();
+    assert_eq!(w.shapes.len(), 100_000);
+    let r = gridfuse::world::TruthRaster::of_world(&w, 10.0);
+    let occupied = r.cells.iter().filter(|&&c| c == 1).count();
+    let ir = IrModel::default();
+    let mut seen = 0.0;
+    for k in 0..1000 {
+        let p = Pose::new(10030.0, 10030.0, f64::from(k) * 0.01);
+        seen += ir.expected_all(&w, p).iter().sum::<f64>();
+    }
+    let secs = t.elapsed().as_secs_f64();
+    assert!(occupied > 10_000, "{occupied}");
+    assert!(seen.is_finite());
+    assert!(secs < 15.0, "parse, 2000x2000 raster and 1000 readings took {secs:.1} s");
+}
