@@ -76,10 +76,11 @@ fn any_f32_weight_survives_save_and_load() {
     for _ in 0..200 {
         for row in m.network.w1.iter_mut() {
             for w in row.iter_mut() {
-                // Random finite bit patterns: every exponent, subnormals included.
+                // Random finite bit patterns within the weight limit (±1e4): every
+                // exponent up to 2^13, subnormals included.
                 *w = loop {
                     let v = f32::from_bits(rng.gen::<u32>());
-                    if v.is_finite() {
+                    if v.is_finite() && f64::from(v.abs()) <= gridfuse::limits::MAX_WEIGHT {
                         break v;
                     }
                 };

@@ -49,8 +49,9 @@ impl GlobalMap {
     /// Inclusive cell-index range [lo, hi] along one axis that may hold centres within
     /// `r` mm of `c` mm (conservative by one cell; the disc test decides), clipped to the map.
     pub fn axis_range(&self, c: f32, r: f32, origin: f32, n: usize) -> Option<(usize, usize)> {
-        let lo = ((c - r - origin) / self.cell_mm).floor() as i64 - 1;
-        let hi = ((c + r - origin) / self.cell_mm).ceil() as i64 + 1;
+        // `as` saturates (NaN → 0) and the ±1 saturate too: no input wraps around.
+        let lo = (((c - r - origin) / self.cell_mm).floor() as i64).saturating_sub(1);
+        let hi = (((c + r - origin) / self.cell_mm).ceil() as i64).saturating_add(1);
         let lo = lo.max(0);
         let hi = hi.min(n as i64 - 1);
         (lo <= hi).then_some((lo as usize, hi as usize))
