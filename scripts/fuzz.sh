@@ -7,7 +7,8 @@
 #   scripts/fuzz.sh 50000      # fewer
 #
 # A failing case is printed shrunk to a minimal input; keep it as a file under
-# tests/fixtures/fuzz/ (tests/robustness.rs replays every file there).
+# tests/fixtures/issue10/ with its expected error in tests/robustness.rs, which
+# replays every file there.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 export PROPTEST_CASES="${1:-1000000}"

@@ -4,8 +4,9 @@
 //! without NaN).
 //!
 //! 10 000 cases per format by default (CI); `PROPTEST_CASES=N` sets another count
-//! (`scripts/fuzz.sh` runs 10⁶). A case that ever failed is kept as a file under
-//! `tests/fixtures/fuzz/` and replayed by `tests/robustness.rs`.
+//! (`scripts/fuzz.sh` runs 10⁶). An input that ever crashed or misbehaved is kept as a
+//! file under `tests/fixtures/issue10/`, replayed through its parser by
+//! `tests/robustness.rs`.
 
 use std::path::Path;
 

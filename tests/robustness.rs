@@ -915,3 +915,52 @@ fn only_folders_gridfuse_wrote_are_replaced() {
     assert_eq!(fuse("legacy").code, 0);
     assert!(legacy.join(".gridfuse-manifest.json").is_file());
 }
+
+/// The inputs of issue 10 kept as files (tests/fixtures/issue10/): each is refused by
+/// its parser with the file, line and field.
+#[test]
+fn the_fixtures_of_issue_10_are_refused_by_their_parsers() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/issue10");
+    let expect: &[(&str, &str)] = &[
+        ("size_1e30.toml", ":1: size_mm:"),
+        ("size_1e7.toml", ":1: size_mm:"),
+        ("size_2e6.toml", ":1: size_mm:"),
+        ("start_pose_4_items.toml", ":2: start:"),
+        ("wall_from_3_items.toml", ":4: from:"),
+        ("pose_1e300.jsonl", ":2: odom_pose:"),
+        ("pose_4_items.jsonl", ":2: odom_pose:"),
+        ("bumps_abc.jsonl", ":2: bumps:"),
+        ("bumps_2_32.jsonl", ":2: bumps:"),
+        ("ed_1e308.calib.json", ":3: ed:"),
+        ("radius_1e30.model.json", ": radius_mm:"),
+        ("weight_3e38.model.json", ": w1[0][0]:"),
+    ];
+    let mut seen = 0;
+    for e in fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        let name = p.file_name().unwrap().to_string_lossy().into_owned();
+        let text = fs::read_to_string(&p).unwrap();
+        let err = if name.ends_with(".toml") {
+            gridfuse::world::World::parse(&text, &p).err()
+        } else if name.ends_with(".jsonl") {
+            gridfuse::runlog::RunLog::read(text.as_bytes(), &p).err()
+        } else if name.ends_with(".calib.json") {
+            gridfuse::odometry::CalibrationFile::parse(&text, &p).err()
+        } else if name.ends_with(".model.json") {
+            gridfuse::ism::Model::parse(&text, &p).err()
+        } else {
+            panic!("{name}: which parser?")
+        };
+        let msg = err
+            .unwrap_or_else(|| panic!("{name} was accepted"))
+            .to_string();
+        let (_, want) = expect
+            .iter()
+            .find(|(n, _)| *n == name)
+            .unwrap_or_else(|| panic!("{name}: no expectation"));
+        assert!(msg.starts_with(&p.display().to_string()), "{msg}");
+        assert!(msg.contains(want), "{name}: {msg}");
+        seen += 1;
+    }
+    assert_eq!(seen, expect.len());
+}

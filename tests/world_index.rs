@@ -326,9 +326,8 @@ fn a_world_of_100k_rectangles_rasterises_in_seconds() {
     // Issue 10: world-png and map took ≈ 15 min on such a world (a linear scan per
     // cell and per ray); the parse now dominates.
     let mut rng = ChaCha8Rng::seed_from_u64(5);
-    let mut toml = String::from(
-        "size_mm = [20000.0, 20000.0]\nstart = { pose = [10030.0, 10030.0, 30.0] }\n",
-    );
+    let mut toml =
+        String::from("size_mm = [20000.0, 20000.0]\nstart = { pose = [10030.0, 10030.0, 30.0] }\n");
     let mut n = 0;
     'grid: for i in 0..317 {
         for j in 0..317 {
@@ -363,5 +362,8 @@ fn a_world_of_100k_rectangles_rasterises_in_seconds() {
     let secs = t.elapsed().as_secs_f64();
     assert!(occupied > 10_000, "{occupied}");
     assert!(seen.is_finite());
-    assert!(secs < 15.0, "parse, 2000x2000 raster and 1000 readings took {secs:.1} s");
+    assert!(
+        secs < 15.0,
+        "parse, 2000x2000 raster and 1000 readings took {secs:.1} s"
+    );
 }
