@@ -252,10 +252,32 @@ pub fn check_count(what: &str, value: u64, max: u64) -> Result<()> {
 pub fn check_range(what: &str, value: f64, lo: f64, hi: f64) -> Result<()> {
     if !(value.is_finite() && value >= lo && value <= hi) {
         return Err(Error::Usage(format!(
-            "{what} must be a finite number in [{lo}, {hi}], got {value}"
+            "{what} must be a finite number in [{lo}, {hi}], got {}",
+            num(value)
         )));
     }
     Ok(())
+}
+
+/// A number for messages: plain when moderate, in e-notation when tiny or huge
+/// (`1e308`, not 309 digits).
+pub fn num(v: f64) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// [`num`] for an f32 (its own shortest digits, not those of its f64 widening).
+pub fn num32(v: f32) -> String {
+    let a = v.abs();
+    if v.is_finite() && a != 0.0 && !(1e-4..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
 }
 
 /// Bytes as a short human string: `4.0 GiB`, `512.0 MiB`, `17 B`.

@@ -429,7 +429,7 @@ fn refused_cases() -> Vec<Refused> {
             "--eps 1e-30",
             with_log(vec![]),
             &["fuse", "--log", "run.jsonl", "--eps", "1e-30", "--out", "o"],
-            &["--eps must be in [0.000001, 0.5)"],
+            &["--eps must be in [1e-6, 0.5), got 1e-30"],
         ),
         case(
             "a pose of 1e300",

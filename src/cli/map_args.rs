@@ -116,14 +116,15 @@ impl MapArgs {
         if !(self.pim_k.is_finite() && (k_lo..=k_hi).contains(&self.pim_k)) {
             return Err(Error::Usage(format!(
                 "--pim-k must be in [{k_lo}, {k_hi}] (a fixed range: beyond it J-sums leave f32's range), got {}",
-                self.pim_k
+                limits::num32(self.pim_k)
             )));
         }
         let (e_lo, e_hi) = limits::EPS_RANGE;
         if !(self.eps >= e_lo && self.eps < e_hi) {
             return Err(Error::Usage(format!(
-                "--eps must be in [{e_lo}, {e_hi}), got {}",
-                self.eps
+                "--eps must be in [{}, {e_hi}), got {}",
+                limits::num32(e_lo),
+                limits::num32(self.eps)
             )));
         }
         let variants = if self.fusion == "all" {

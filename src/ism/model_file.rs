@@ -102,7 +102,8 @@ impl Model {
                 "radius_mm",
                 "radius_mm",
                 format!(
-                    "the local-map radius must be positive, in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {radius_mm}"
+                    "the local-map radius must be positive, in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {}",
+                    crate::limits::num32(radius_mm)
                 ),
             ));
         }
@@ -405,7 +406,8 @@ impl Parser<'_> {
                 key,
                 field,
                 format!(
-                    "{f} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)"
+                    "{} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)",
+                    crate::limits::num32(f)
                 ),
             ));
         }

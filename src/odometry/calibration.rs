@@ -179,7 +179,10 @@ impl CalibrationFile {
                     path,
                     line(field),
                     field,
-                    format!("must be finite and > 0, in [{lo}, {hi}] (a fixed range), found {x}"),
+                    format!(
+                        "must be finite and > 0, in [{lo}, {hi}] (a fixed range), found {}",
+                        crate::limits::num(x)
+                    ),
                 ));
             }
             Ok(x)
