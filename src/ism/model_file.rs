@@ -20,6 +20,7 @@ use serde_json::{Map, Value};
 use crate::constants::{ISM_HIDDEN, ISM_INPUTS};
 use crate::error::top_level_key_line;
 use crate::ism::network::Network;
+use crate::limits::{ISM_RADIUS_RANGE_MM, MAX_WEIGHT};
 use crate::output::atomic;
 use crate::{Error, Result};
 
@@ -99,7 +100,7 @@ impl Model {
 
     /// Loads and validates a model file.
     pub fn load(path: &Path) -> Result<Model> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::limits::read_text_file(path)?;
         Model::parse(&text, path)
     }
 
@@ -131,11 +132,15 @@ impl Model {
         }
 
         let radius_mm = p.number(p.field(obj, "radius_mm")?, "radius_mm", "radius_mm")?;
-        if radius_mm <= 0.0 {
+        let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
+        if !(r_lo..=r_hi).contains(&radius_mm) {
             return Err(p.err(
                 "radius_mm",
                 "radius_mm",
-                format!("the local-map radius must be positive, got {radius_mm}"),
+                format!(
+                    "the local-map radius must be positive, in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {}",
+                    crate::limits::num32(radius_mm)
+                ),
             ));
         }
 
@@ -191,12 +196,12 @@ impl Model {
             let name = format!("w1[{j}]");
             let vals = p.array(row, "w1", &name, ISM_INPUTS, "weights (one per input)")?;
             for (k, v) in vals.iter().enumerate() {
-                w1[j][k] = p.number(v, "w1", &format!("w1[{j}][{k}]"))?;
+                w1[j][k] = p.weight(v, "w1", &format!("w1[{j}][{k}]"))?;
             }
         }
         let b1 = p.vector::<ISM_HIDDEN>(obj, "b1", "biases (one per hidden unit)")?;
         let w2 = p.vector::<ISM_HIDDEN>(obj, "w2", "weights (one per hidden unit)")?;
-        let b2 = p.number(p.field(obj, "b2")?, "b2", "b2")?;
+        let b2 = p.weight(p.field(obj, "b2")?, "b2", "b2")?;
 
         let trained = match obj.get("trained") {
             None => Value::Object(Map::new()),
@@ -225,23 +230,34 @@ impl Model {
         let n = &self.network;
         for (j, row) in n.w1.iter().enumerate() {
             for (k, v) in row.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("w1[{j}][{k}] is {v}: weights must be finite"));
+                if !(v.is_finite() && f64::from(v.abs()) <= MAX_WEIGHT) {
+                    return Err(format!(
+                        "w1[{j}][{k}] is {v}: weights must be finite, within ±{MAX_WEIGHT:e}"
+                    ));
                 }
             }
         }
         for (name, vals) in [("b1", &n.b1), ("w2", &n.w2)] {
             for (j, v) in vals.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("{name}[{j}] is {v}: weights must be finite"));
+                if !(v.is_finite() && f64::from(v.abs()) <= MAX_WEIGHT) {
+                    return Err(format!(
+                        "{name}[{j}] is {v}: weights must be finite, within ±{MAX_WEIGHT:e}"
+                    ));
                 }
             }
         }
-        if !n.b2.is_finite() {
-            return Err(format!("b2 is {}: weights must be finite", n.b2));
+        if !(n.b2.is_finite() && f64::from(n.b2.abs()) <= MAX_WEIGHT) {
+            return Err(format!(
+                "b2 is {}: weights must be finite, within ±{MAX_WEIGHT:e}",
+                n.b2
+            ));
         }
-        if !(self.radius_mm.is_finite() && self.radius_mm > 0.0) {
-            return Err(format!("radius_mm is {}: must be positive", self.radius_mm));
+        let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
+        if !(r_lo..=r_hi).contains(&self.radius_mm) {
+            return Err(format!(
+                "radius_mm is {}: must be in [{r_lo}, {r_hi}] mm",
+                self.radius_mm
+            ));
         }
         if !(self.prior > 0.0 && self.prior < 1.0) {
             return Err(format!(
@@ -450,6 +466,22 @@ impl Parser<'_> {
         Ok(f)
     }
 
+    /// A weight or bias: a finite number within ±[`MAX_WEIGHT`].
+    fn weight(&self, v: &Value, key: &str, field: &str) -> Result<f32> {
+        let f = self.number(v, key, field)?;
+        if f64::from(f.abs()) > MAX_WEIGHT {
+            return Err(self.err(
+                key,
+                field,
+                format!(
+                    "{} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)",
+                    crate::limits::num32(f)
+                ),
+            ));
+        }
+        Ok(f)
+    }
+
     fn array<'v>(
         &self,
         v: &'v Value,
@@ -482,7 +514,7 @@ impl Parser<'_> {
         let vals = self.array(self.field(obj, key)?, key, key, N, what)?;
         let mut out = [0.0f32; N];
         for (j, v) in vals.iter().enumerate() {
-            out[j] = self.number(v, key, &format!("{key}[{j}]"))?;
+            out[j] = self.weight(v, key, &format!("{key}[{j}]"))?;
         }
         Ok(out)
     }
