@@ -8,12 +8,14 @@
 //! - **Per-obstacle recall**: an obstacle's *boundary cells* are the cells of the
 //!   evaluation region (its faces: occupied cells within 10 mm of the reachable free
 //!   space) whose centre lies inside that obstacle (the first one, where obstacles
-//!   overlap) and within [`QUALIFY_APPROACH_MM`] of some stop's true position (the parts
-//!   of it the robot came near); recall is the share of them the map calls occupied
-//!   (p > 0.5). An obstacle *qualifies* for the quality floor when it is a wall or its
-//!   equivalent radius (√(area/π); a circle's radius) is at least [`QUALIFY_RADIUS_MM`],
-//!   its reflectivity is at least [`QUALIFY_REFLECTIVITY`], and it has at least
-//!   [`QUALIFY_MIN_CELLS`] such boundary cells.
+//!   overlap) and that some fused local map touched; recall is the share of them the map
+//!   calls occupied (p > 0.5). An obstacle *qualifies* for the quality floor when it is a
+//!   wall or its equivalent radius (√(area/π); a circle's radius) is at least
+//!   [`QUALIFY_RADIUS_MM`], its reflectivity is at least [`QUALIFY_REFLECTIVITY`], some
+//!   stop's true position came within [`QUALIFY_APPROACH_MM`] of its surface (centre to
+//!   surface), and it has at least [`QUALIFY_MIN_CELLS`] boundary cells. Beside it,
+//!   [`ObstacleRecall::near_recall`] is the recall over the boundary cells within
+//!   [`QUALIFY_APPROACH_MM`] of some stop (the parts the robot came near).
 
 use serde::Serialize;
 
@@ -26,10 +28,10 @@ use crate::Result;
 pub const QUALIFY_RADIUS_MM: f64 = 15.0;
 /// Obstacles at least this bright (reflectivity, wood = 1) qualify.
 pub const QUALIFY_REFLECTIVITY: f64 = 0.3;
-/// Boundary cells this close to some stop's true position (robot centre to cell centre,
-/// mm) count for recall: the robot came near them.
+/// Obstacles some stop came this close to (robot centre to surface, mm) qualify; boundary
+/// cells this close to a stop (centre to centre) count for the near recall.
 pub const QUALIFY_APPROACH_MM: f64 = 60.0;
-/// An obstacle needs this many boundary cells the robot came near to qualify.
+/// An obstacle needs this many observed boundary cells to qualify.
 pub const QUALIFY_MIN_CELLS: usize = 3;
 
 /// One obstacle's recall.
@@ -43,12 +45,15 @@ pub struct ObstacleRecall {
     pub reflectivity: f64,
     /// Closest approach of a stop's true position to its surface, mm.
     pub nearest_stop_mm: f64,
-    /// Boundary cells within [`QUALIFY_APPROACH_MM`] of some stop.
+    /// Observed boundary cells.
     pub boundary_cells: usize,
     /// Of those, called occupied.
     pub found_cells: usize,
-    /// found / boundary (`None` without such boundary cells).
+    /// found / boundary (`None` without observed boundary cells).
     pub recall: Option<f64>,
+    /// The recall over the boundary cells within [`QUALIFY_APPROACH_MM`] of some stop
+    /// (`None` without such cells).
+    pub near_recall: Option<f64>,
     /// Does it count for the quality floor (see the module docs)?
     pub qualifies: bool,
 }
@@ -171,12 +176,17 @@ pub fn score_map(
     let n = world.shapes.len();
     let mut boundary = vec![0usize; n];
     let mut found = vec![0usize; n];
+    let mut near_boundary = vec![0usize; n];
+    let mut near_found = vec![0usize; n];
     for i in 0..probs.len() {
-        let k = ids[i];
-        if k != u32::MAX && region[i] && near[i] {
-            boundary[k as usize] += 1;
-            if probs[i] > 0.5 {
-                found[k as usize] += 1;
+        let k = ids[i] as usize;
+        if ids[i] != u32::MAX && region[i] && observed[i] {
+            let hit = probs[i] > 0.5;
+            boundary[k] += 1;
+            found[k] += hit as usize;
+            if near[i] {
+                near_boundary[k] += 1;
+                near_found[k] += hit as usize;
             }
         }
     }
@@ -199,8 +209,11 @@ pub fn score_map(
                 boundary_cells: boundary[k],
                 found_cells: found[k],
                 recall: (boundary[k] > 0).then(|| found[k] as f64 / boundary[k] as f64),
+                near_recall: (near_boundary[k] > 0)
+                    .then(|| near_found[k] as f64 / near_boundary[k] as f64),
                 qualifies: radius_mm.is_none_or(|r| r >= QUALIFY_RADIUS_MM)
                     && s.reflectivity >= QUALIFY_REFLECTIVITY
+                    && nearest_stop_mm <= QUALIFY_APPROACH_MM
                     && boundary[k] >= QUALIFY_MIN_CELLS,
             }
         })
