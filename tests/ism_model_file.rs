@@ -76,10 +76,11 @@ fn any_f32_weight_survives_save_and_load() {
     for _ in 0..200 {
         for row in m.network.w1.iter_mut() {
             for w in row.iter_mut() {
-                // Random finite bit patterns: every exponent, subnormals included.
+                // Random finite bit patterns within the weight limit (±1e4): every
+                // exponent up to 2^13, subnormals included.
                 *w = loop {
                     let v = f32::from_bits(rng.gen::<u32>());
-                    if v.is_finite() {
+                    if v.is_finite() && f64::from(v.abs()) <= gridfuse::limits::MAX_WEIGHT {
                         break v;
                     }
                 };
@@ -246,6 +247,16 @@ fn unknown_format_bad_radius_and_prior_are_clear_errors() {
         &edited(|v| v["prior"] = 1.5.into()),
         "prior",
         "strictly between 0 and 1",
+    );
+    assert_err(
+        &edited(|v| v["fusion_reference"] = 1.0.into()),
+        "fusion_reference",
+        "strictly between 0 and 1",
+    );
+    assert_err(
+        &edited(|v| v["fusion_reference"] = "high".into()),
+        "fusion_reference",
+        "",
     );
     assert_err(
         &edited(|v| v["trained"] = "yesterday".into()),

@@ -17,7 +17,7 @@ use crate::{Error, Result};
 /// Draws local maps of the inverse sensor model.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Model file [default: the shipped fixtures/ism_12_10_1.json].
+    /// Model file, or builtin:default / builtin:paper [default: the shipped fixtures/ism_12_10_1.json].
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// World for Fig. 7 (TOML); not needed with --sensors.
@@ -80,6 +80,7 @@ pub fn parse_sensors(s: &str) -> Result<[f32; N_SENSORS]> {
 
 /// Runs the command.
 pub fn run(a: Args) -> Result<()> {
+    crate::limits::check_count("--count", a.count as u64, 1000)?;
     let model = Model::load_or_default(a.model.as_deref())?;
     if let Some(px) = a.px_per_mm {
         if !(px.is_finite() && px > 0.0 && px <= 20.0) {

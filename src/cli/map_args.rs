@@ -5,8 +5,13 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 
 use crate::fusion::{FusionRule, PriorMode};
+use crate::ism::analytic::AnalyticIsm;
 use crate::ism::model_file::Model;
-use crate::pipeline::{BackendChoice, MapOptions, PoseSource, SaturationPolicy};
+use crate::ism::{IsmKind, SensorModel};
+use crate::limits::{self, MemoryArg};
+use crate::pipeline::{
+    BackendChoice, MapOptions, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy,
+};
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -34,13 +39,31 @@ pub struct MapArgs {
     /// Stops with a saturated (1023) averaged reading: skip (paper §III-C) or keep.
     #[arg(long, default_value = "skip", value_parser = ["skip", "keep"])]
     pub saturation: String,
+    /// Stops that repeat an already fused one (within --repeat-mm and --repeat-deg of
+    /// it, reading the same within --repeat-counts + 5 %): skip (the default: one
+    /// observation is not many independent ones) or fuse (the paper's figures).
+    #[arg(long, default_value = "skip", value_parser = ["skip", "fuse"])]
+    pub repeats: String,
+    /// Repeat rule: largest distance to an earlier fused stop, mm.
+    #[arg(long, default_value_t = RepeatRule::default().mm)]
+    pub repeat_mm: f32,
+    /// Repeat rule: largest heading difference, degrees.
+    #[arg(long, default_value_t = RepeatRule::default().deg)]
+    pub repeat_deg: f32,
+    /// Repeat rule: largest difference of an averaged reading, counts (plus 5 %).
+    #[arg(long, default_value_t = RepeatRule::default().counts)]
+    pub repeat_counts: f32,
     /// Fuse at the odometric pose (what the robot knew) or the true pose.
     #[arg(long, default_value = "odometry", value_parser = ["odometry", "truth"])]
     pub poses: String,
     /// gpu, cpu, or auto (the GPU when an adapter exists, else the CPU with a notice).
     #[arg(long, default_value = "auto")]
     pub backend: BackendChoice,
-    /// Inverse sensor model file (default: the shipped fixtures/ism_12_10_1.json).
+    /// Inverse sensor model: network (the learned 12-10-1 network, --model) or
+    /// analytic (the classical baseline from the calibration curve; CPU only).
+    #[arg(long, default_value = "network")]
+    pub ism: IsmKind,
+    /// Network model file, or builtin:default / builtin:paper (default: the shipped fixtures/ism_12_10_1.json, trained in generated worlds; builtin:paper is the paper-setup model).
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Cell edge, mm.
@@ -55,6 +78,8 @@ pub struct MapArgs {
     /// Name the GPU adapter and print progress details.
     #[arg(long, short)]
     pub verbose: bool,
+    #[command(flatten)]
+    pub memory: MemoryArg,
 }
 
 fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> {
@@ -71,9 +96,57 @@ fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> 
 }
 
 impl MapArgs {
-    /// The model: `--model` or the shipped default.
-    pub fn load_model(&self) -> Result<Model> {
-        Model::load_or_default(self.model.as_deref())
+    /// The inverse sensor model: the network from `--model` or the shipped default, or
+    /// the analytic baseline.
+    pub fn load_model(&self) -> Result<SensorModel> {
+        match self.ism {
+            IsmKind::Network => Ok(SensorModel::Learned(Model::load_or_default(
+                self.model.as_deref(),
+            )?)),
+            IsmKind::Analytic => match &self.model {
+                Some(_) => Err(Error::Usage(
+                    "--model is a network file: it does not go with --ism analytic".into(),
+                )),
+                None => Ok(SensorModel::Analytic(AnalyticIsm::default_model())),
+            },
+        }
+    }
+
+    /// Where the model came from, for the metrics file.
+    pub fn model_source(&self) -> String {
+        match (self.ism, &self.model) {
+            (IsmKind::Analytic, _) => "analytic (calibration curve)".into(),
+            (IsmKind::Network, Some(p)) => p.display().to_string(),
+            (IsmKind::Network, None) => {
+                format!("built-in {}", crate::ism::model_file::DEFAULT_MODEL_PATH)
+            }
+        }
+    }
+
+    /// Refuses a job whose estimated memory (maps, truth raster, metrics and the
+    /// `extra` bytes of its run) exceeds `--max-memory`, naming the size.
+    pub fn check_memory(&self, o: &MapOptions, with_world: bool, extra: u64) -> Result<()> {
+        let est = limits::map_job_bytes(o.cols, o.rows, o.variants.len(), with_world)
+            .saturating_add(extra);
+        let what = format!(
+            "a {}x{} map{}",
+            o.cols,
+            o.rows,
+            if o.variants.len() > 1 {
+                format!(
+                    " with {} variants (--fusion {})",
+                    o.variants.len(),
+                    self.fusion
+                )
+            } else {
+                String::new()
+            }
+        );
+        self.memory.budget().check(
+            &what,
+            est,
+            "use larger cells (--cell-mm) or a smaller --size",
+        )
     }
 
     /// Resolves the options; `world` sizes the map when `--size` is absent.
@@ -83,16 +156,19 @@ impl MapArgs {
         } else {
             PriorMode::Model
         };
-        if !(self.pim_k.is_finite() && self.pim_k > 0.0) {
+        let (k_lo, k_hi) = limits::PIM_K_RANGE;
+        if !(self.pim_k.is_finite() && (k_lo..=k_hi).contains(&self.pim_k)) {
             return Err(Error::Usage(format!(
-                "--pim-k must be > 0, got {}",
-                self.pim_k
+                "--pim-k must be in [{k_lo}, {k_hi}] (a fixed range: beyond it J-sums leave f32's range), got {}",
+                limits::num32(self.pim_k)
             )));
         }
-        if !(self.eps > 0.0 && self.eps < 0.5) {
+        let (e_lo, e_hi) = limits::EPS_RANGE;
+        if !(self.eps >= e_lo && self.eps < e_hi) {
             return Err(Error::Usage(format!(
-                "--eps must be in (0, 0.5), got {}",
-                self.eps
+                "--eps must be in [{}, {e_hi}), got {}",
+                limits::num32(e_lo),
+                limits::num32(self.eps)
             )));
         }
         let variants = if self.fusion == "all" {
@@ -112,9 +188,10 @@ impl MapArgs {
             None => None,
             Some(s) => {
                 let (lo, hi): (f32, f32) = pair(s, ',', "--clamp-belief")?;
-                if !(0.0 < lo && lo < 0.5 && 0.5 < hi && hi < 1.0) {
+                let e = limits::EPS_RANGE.0;
+                if !(e <= lo && lo < 0.5 && 0.5 < hi && hi <= 1.0 - e) {
                     return Err(Error::Usage(format!(
-                        "--clamp-belief needs 0 < MIN < 0.5 < MAX < 1, got {s}"
+                        "--clamp-belief needs {e} <= MIN < 0.5 < MAX <= 1 - {e}, got {s}"
                     )));
                 }
                 Some((lo, hi))
@@ -128,20 +205,58 @@ impl MapArgs {
         }
         let (cols, rows) = match (&self.size, world) {
             (Some(s), _) => {
-                crate::cli::bench::parse_size(s).map_err(|e| Error::Usage(format!("--size {e}")))?
+                let (c, r) = crate::cli::bench::parse_size(s)
+                    .map_err(|e| Error::Usage(format!("--size {e}")))?;
+                limits::check_map_cells(&format!("--size {s}"), c, r)?;
+                (c, r)
             }
-            (None, Some(w)) => (
-                (w.size_mm[0] / self.cell_mm as f64).ceil() as usize,
-                (w.size_mm[1] / self.cell_mm as f64).ceil() as usize,
-            ),
+            (None, Some(w)) => {
+                let what = format!(
+                    "--cell-mm {} over the world's extent {} x {} mm",
+                    self.cell_mm, w.size_mm[0], w.size_mm[1]
+                );
+                let too_big = || {
+                    Error::Usage(format!(
+                        "{what} gives more than the limit of {} cells per map (a fixed limit: use larger cells with --cell-mm or a smaller --size)",
+                        limits::MAX_MAP_CELLS
+                    ))
+                };
+                let c =
+                    limits::cells_along(w.size_mm[0], self.cell_mm as f64).ok_or_else(too_big)?;
+                let r =
+                    limits::cells_along(w.size_mm[1], self.cell_mm as f64).ok_or_else(too_big)?;
+                limits::check_map_cells(&what, c, r)?;
+                (c, r)
+            }
             (None, None) => (crate::constants::MAP_CELLS, crate::constants::MAP_CELLS),
         };
-        if cols == 0 || rows == 0 || cols.saturating_mul(rows) > 400_000_000 {
+        let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
+        let m = limits::MAX_COORD_MM as f32;
+        if !(ox.is_finite() && oy.is_finite() && ox.abs() <= m && oy.abs() <= m) {
             return Err(Error::Usage(format!(
-                "--size {cols}x{rows} is empty or too large"
+                "--origin-mm must be two finite numbers within ±{m:e} mm, got {:?}",
+                self.origin_mm
             )));
         }
-        let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
+        for (name, v) in [
+            ("--repeat-mm", self.repeat_mm),
+            ("--repeat-deg", self.repeat_deg),
+            ("--repeat-counts", self.repeat_counts),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Usage(format!("{name} must be >= 0, got {v}")));
+            }
+        }
+        let repeats = if self.repeats == "fuse" {
+            RepeatPolicy::Fuse
+        } else {
+            RepeatPolicy::Skip(RepeatRule {
+                mm: self.repeat_mm,
+                deg: self.repeat_deg,
+                counts: self.repeat_counts,
+                ..RepeatRule::default()
+            })
+        };
         Ok(MapOptions {
             variants,
             eps: self.eps,
@@ -156,6 +271,7 @@ impl MapArgs {
             } else {
                 PoseSource::Odometry
             },
+            repeats,
             cell_mm: self.cell_mm,
             cols,
             rows,

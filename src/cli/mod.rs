@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod compare;
+pub mod eval;
 pub mod fuse;
 pub mod ir_table;
 pub mod ism_eval;
@@ -13,6 +14,7 @@ pub mod map_args;
 pub mod simulate;
 pub mod train;
 pub mod umbmark;
+pub mod world_gen;
 pub mod world_png;
 
 /// Occupancy-grid mapping for Khepera-class robots from 8 IR proximity sensors.
@@ -33,6 +35,8 @@ pub enum Command {
     Simulate(simulate::Args),
     /// Render a world's ground truth as a PNG.
     WorldPng(world_png::Args),
+    /// Generate a valid world from a seed (room, clutter, corridor or mixed) as TOML.
+    WorldGen(world_gen::Args),
     /// The simulator's Table I: one sensor facing a flat wall at each distance (CSV).
     IrTable(ir_table::Args),
     /// Maps side by side with a table of their metrics (PNG figure + Markdown on stdout).
@@ -47,6 +51,8 @@ pub enum Command {
     LocalMaps(local_maps::Args),
     /// The paper's mapping workload on the GPU and the CPU: cell updates per second.
     Bench(bench::Args),
+    /// The map-quality suite: generated worlds × every rule × both sensor models.
+    Eval(eval::Args),
 }
 
 /// Runs the command line; returns the process exit code.
@@ -57,6 +63,7 @@ pub fn main() -> i32 {
         Command::Fuse(a) => fuse::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::WorldPng(a) => world_png::run(a),
+        Command::WorldGen(a) => world_gen::run(a),
         Command::IrTable(a) => ir_table::run(a),
         Command::Compare(a) => compare::run(a),
         Command::Umbmark(a) => umbmark::run(a),
@@ -64,12 +71,34 @@ pub fn main() -> i32 {
         Command::IsmEval(a) => ism_eval::run(a),
         Command::LocalMaps(a) => local_maps::run(a),
         Command::Bench(a) => bench::run(a),
+        Command::Eval(a) => eval::run(a),
     };
-    match result {
+    let code = match result {
         Ok(()) => 0,
         Err(e) => {
             eprintln!("gridfuse: error: {e}");
             1
         }
+    };
+    if std::env::var_os(PEAK_MEMORY_ENV).is_some() {
+        report_peak_memory();
+    }
+    code
+}
+
+/// Set (to anything) to have gridfuse print its peak resident memory on standard
+/// error as it ends: `gridfuse: peak memory: N kB` (Linux; what `/usr/bin/time -v`
+/// calls the maximum resident set size).
+pub const PEAK_MEMORY_ENV: &str = "GRIDFUSE_PEAK_MEMORY";
+
+fn report_peak_memory() {
+    let hwm = std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:").map(|v| v.trim().to_string()))
+        });
+    if let Some(v) = hwm {
+        eprintln!("gridfuse: peak memory: {v}");
     }
 }

@@ -9,6 +9,8 @@ use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
+use crate::eval::calibration::{calibrate_reference, CalibrationConfig};
+use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::ism::trainer::{
     self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES, DEFAULT_MIN_SAMPLES,
 };
@@ -30,7 +32,40 @@ pub struct Args {
     /// Training positions (CSV x_mm,y_mm,kind) [default: fixtures/training_positions.csv, built in].
     #[arg(long)]
     pub positions: Option<PathBuf>,
-    /// Training targets: every sampled point (truth) or only the visible ones (visible).
+    /// Train in this many generated worlds (world i: `gridfuse world-gen --seed
+    /// GEN_SEED+i --kind GEN_KIND`) at the stops of a simulated run and at random poses,
+    /// instead of the paper's one world and 78 positions (0, the default).
+    #[arg(long, default_value_t = 0)]
+    pub gen_worlds: usize,
+    /// Base seed of the generated training worlds (kept apart from `gridfuse eval`'s
+    /// default worlds 1..N).
+    #[arg(long, default_value_t = 1_000_000)]
+    pub gen_seed: u64,
+    /// Kind of generated training worlds.
+    #[arg(long, default_value = "mixed")]
+    pub gen_kind: WorldKind,
+    /// Generated worlds: stops of a simulated run per world used as training poses.
+    #[arg(long, default_value_t = 200)]
+    pub run_stops: usize,
+    /// Generated worlds: uniform random valid poses per world.
+    #[arg(long, default_value_t = 50)]
+    pub random_poses: usize,
+    /// Generated worlds: random valid poses per world 29–90 mm from a surface.
+    #[arg(long, default_value_t = 100)]
+    pub near_poses: usize,
+    /// Generated worlds: share of the poses where no sensor reads anything that is kept.
+    #[arg(long, default_value_t = 0.3)]
+    pub silent_keep: f64,
+    /// Calibrate the fusion reference on this many generated worlds (seeds CALIBRATE_SEED+i,
+    /// apart from the training worlds and `gridfuse eval`'s); 0: none (the file's prior is
+    /// the reference). Default: 8 with --gen-worlds, else 0.
+    #[arg(long)]
+    pub calibrate: Option<usize>,
+    /// Base seed of the calibration worlds.
+    #[arg(long, default_value_t = 2_000_000)]
+    pub calibrate_seed: u64,
+    /// Training targets: every sampled point (truth), only the visible ones (visible),
+    /// or the truth where the sensors can tell and the prior elsewhere (sensed).
     #[arg(long, default_value = "truth")]
     pub targets: TargetMode,
     /// Seed of readings, target points, initial weights and sample order.
@@ -99,6 +134,10 @@ pub fn run(a: Args) -> Result<()> {
             "--points-per-pattern must be at least 1".into(),
         ));
     }
+    // The training set holds positions × headings × points patterns.
+    crate::limits::check_count("--headings", a.headings as u64, 3600)?;
+    crate::limits::check_count("--points-per-pattern", a.points_per_pattern as u64, 100_000)?;
+    crate::limits::check_count("--block", a.block as u64, 100_000_000)?;
     if !(a.target_mse.is_finite() && a.target_mse >= 0.0) {
         return Err(Error::Usage(format!(
             "--target-mse must be a number >= 0, got {}",
@@ -125,6 +164,111 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
 
+    let progress = if std::io::stderr().is_terminal() {
+        let pb = ProgressBar::new(cfg.max_samples);
+        pb.set_style(
+            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+    let set_cfg = SetConfig {
+        seed: a.seed,
+        mode: a.targets,
+        headings: a.headings,
+        points_per_pattern: a.points_per_pattern,
+        radius_mm: ISM_RADIUS_MM,
+    };
+    let start = Instant::now();
+    let (mut model, outcome) = if a.gen_worlds > 0 {
+        train_generated(&a, set_cfg, &cfg, &progress)?
+    } else {
+        train_paper(&a, set_cfg, &cfg, &progress)?
+    };
+    progress.finish_and_clear();
+    let calibrate = a.calibrate.unwrap_or(if a.gen_worlds > 0 { 8 } else { 0 });
+    if calibrate > 0 {
+        let c = calibrate_reference(
+            &model,
+            &CalibrationConfig {
+                worlds: calibrate,
+                seed: a.calibrate_seed,
+                kind: a.gen_kind,
+                ..CalibrationConfig::default()
+            },
+        )?;
+        model.fusion_reference = Some(c.reference);
+        model.trained["calibration"] = serde_json::json!({
+            "worlds": format!("generated: {calibrate} {} worlds, seeds {}..", a.gen_kind, a.calibrate_seed),
+            "objective": "mean IoU_occ + mean (accuracy - all-free accuracy), Bayes, 1000 stops, 2 mm cells",
+            "candidates": c.candidates,
+            "fusion_reference": c.reference,
+        });
+        eprintln!(
+            "calibrated the fusion reference on {calibrate} worlds: p_ref = {:.4} (prior {:.4})",
+            c.reference, model.prior
+        );
+    }
+    let secs = start.elapsed().as_secs_f64();
+    write_results(&a, &cfg, &model, &outcome, secs)
+}
+
+fn train_generated(
+    a: &Args,
+    set_cfg: SetConfig,
+    cfg: &TrainConfig,
+    progress: &ProgressBar,
+) -> Result<(crate::ism::Model, trainer::TrainOutcome)> {
+    if a.world.is_some() || a.positions.is_some() {
+        return Err(Error::Usage(
+            "--gen-worlds trains in generated worlds: it does not go with --world or --positions"
+                .into(),
+        ));
+    }
+    let worlds = (0..a.gen_worlds)
+        .map(|i| {
+            generate(&GenConfig {
+                kind: a.gen_kind,
+                seed: a.gen_seed.wrapping_add(i as u64),
+                ..GenConfig::default()
+            })
+            .map(|g| g.world)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let sampling = training_set::PoseSampling {
+        run_stops: a.run_stops,
+        random_poses: a.random_poses,
+        near_poses: a.near_poses,
+        silent_keep: a.silent_keep,
+        seed: a.gen_seed,
+    };
+    let poses = training_set::poses_in_worlds(&worlds, &sampling)?;
+    let set = training_set::TrainingSet::build_at(&worlds, &poses, set_cfg);
+    let record = serde_json::json!({
+        "worlds": format!(
+            "generated: {} {} worlds, seeds {}..{}",
+            a.gen_worlds,
+            a.gen_kind,
+            a.gen_seed,
+            a.gen_seed.wrapping_add(a.gen_worlds as u64 - 1)
+        ),
+        "world_generator": {"kind": a.gen_kind.to_string(), "seed": a.gen_seed, "count": a.gen_worlds},
+        "run_stops_per_world": a.run_stops,
+        "random_poses_per_world": a.random_poses,
+        "near_poses_per_world": a.near_poses,
+        "silent_keep": a.silent_keep,
+    });
+    trainer::train_set_model(&set, record, cfg, progress)
+}
+
+fn train_paper(
+    a: &Args,
+    set_cfg: SetConfig,
+    cfg: &TrainConfig,
+    progress: &ProgressBar,
+) -> Result<(crate::ism::Model, trainer::TrainOutcome)> {
     let (world, world_label) = match &a.world {
         Some(p) => (World::load_or_builtin(Some(p))?, p.display().to_string()),
         None => (
@@ -145,34 +289,20 @@ pub fn run(a: Args) -> Result<()> {
         ),
     };
     training_set::check_positions(&world, &positions, &pos_path)?;
-
-    let set_cfg = SetConfig {
-        seed: a.seed,
-        mode: a.targets,
-        headings: a.headings,
-        points_per_pattern: a.points_per_pattern,
-        radius_mm: ISM_RADIUS_MM,
-    };
-    let progress = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(cfg.max_samples);
-        pb.set_style(
-            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
-    let start = Instant::now();
     let prov = Provenance {
         world: world_label,
         positions: pos_label,
     };
-    let (model, outcome) =
-        trainer::train_model(&world, &positions, &prov, set_cfg, &cfg, &progress)?;
-    progress.finish_and_clear();
-    let secs = start.elapsed().as_secs_f64();
+    trainer::train_model(&world, &positions, &prov, set_cfg, cfg, progress)
+}
 
+fn write_results(
+    a: &Args,
+    cfg: &TrainConfig,
+    model: &crate::ism::Model,
+    outcome: &trainer::TrainOutcome,
+    secs: f64,
+) -> Result<()> {
     model.save(&a.out)?;
     let stem = a
         .curve

@@ -5,10 +5,10 @@
 //! evaluated there — exact at any resolution, no resampling. Parts of a disc
 //! outside the map are clipped.
 
-use crate::constants::{ISM_HIDDEN, N_SENSORS};
+use crate::constants::N_SENSORS;
 use crate::fusion::global_map::GlobalMap;
 use crate::fusion::rule::FusionRule;
-use crate::ism::network::Network;
+use crate::ism::sensor_model::LocalModel;
 
 /// One stop to fuse: pose (x mm, y mm, θ rad CCW from +x) and averaged readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -112,24 +112,89 @@ pub fn for_each_disc_cell(
     }
 }
 
-/// Fuses one stop into the map.
-pub fn fuse_stop(map: &mut GlobalMap, net: &Network, params: &FusionParams, stop: &MapStop) {
-    let pre: [f32; ISM_HIDDEN] = net.stop_pre(&stop.sensors);
+/// Fuses one stop into the map with any local model (the network, whose kernel the
+/// GPU runs, or the analytic baseline).
+pub fn fuse_stop<M: LocalModel + ?Sized>(
+    map: &mut GlobalMap,
+    net: &M,
+    params: &FusionParams,
+    stop: &MapStop,
+) {
+    let pre = net.prepare(&stop.sensors);
     let r = params.radius_mm;
     let (sin_t, cos_t) = stop.theta_rad.sin_cos();
     let mut sum = std::mem::take(&mut map.sum);
     for_each_disc_cell(map, stop, r, |i, dx, dy| {
         let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
-        let p = net.eval_cell(&pre, lx, ly, r);
+        let p = net.eval(&pre, lx, ly, r);
         sum[i] = params.update(sum[i], p);
     });
     map.sum = sum;
 }
 
 /// Fuses stops in order.
-pub fn fuse_stops(map: &mut GlobalMap, net: &Network, params: &FusionParams, stops: &[MapStop]) {
+pub fn fuse_stops<M: LocalModel + ?Sized>(
+    map: &mut GlobalMap,
+    net: &M,
+    params: &FusionParams,
+    stops: &[MapStop],
+) {
     for s in stops {
         fuse_stop(map, net, params, s);
+    }
+}
+
+/// Fuses stops in order into several maps of the same grid at once, one rule each
+/// (`params[k]` for `maps[k]`): the network is evaluated once per (cell, stop) and
+/// every map's J-sum is updated from that output — bit for bit what [`fuse_stops`]
+/// gives each map alone, at about the cost of one.
+///
+/// # Panics
+/// If `maps` and `params` differ in length, or the maps' grids differ.
+pub fn fuse_stops_multi<M: LocalModel + ?Sized>(
+    maps: &mut [GlobalMap],
+    net: &M,
+    params: &[FusionParams],
+    stops: &[MapStop],
+) {
+    assert_eq!(
+        maps.len(),
+        params.len(),
+        "fuse_stops_multi: one rule per map"
+    );
+    let Some((first, rest)) = maps.split_first_mut() else {
+        return;
+    };
+    assert!(
+        rest.iter().all(|m| m.cols == first.cols
+            && m.rows == first.rows
+            && m.cell_mm == first.cell_mm
+            && m.origin_mm == first.origin_mm),
+        "fuse_stops_multi: the maps must share one grid"
+    );
+    let r = params[0].radius_mm;
+    assert!(
+        params.iter().all(|p| p.radius_mm == r),
+        "fuse_stops_multi: one radius"
+    );
+    let mut sums: Vec<Vec<f32>> = std::iter::once(std::mem::take(&mut first.sum))
+        .chain(rest.iter_mut().map(|m| std::mem::take(&mut m.sum)))
+        .collect();
+    for stop in stops {
+        let pre = net.prepare(&stop.sensors);
+        let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+        for_each_disc_cell(first, stop, r, |i, dx, dy| {
+            let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
+            let p = net.eval(&pre, lx, ly, r);
+            for (sum, params) in sums.iter_mut().zip(params) {
+                sum[i] = params.update(sum[i], p);
+            }
+        });
+    }
+    let mut sums = sums.into_iter();
+    first.sum = sums.next().expect("one sum per map");
+    for (m, s) in rest.iter_mut().zip(sums) {
+        m.sum = s;
     }
 }
 

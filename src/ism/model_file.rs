@@ -20,15 +20,26 @@ use serde_json::{Map, Value};
 use crate::constants::{ISM_HIDDEN, ISM_INPUTS};
 use crate::error::top_level_key_line;
 use crate::ism::network::Network;
+use crate::limits::{ISM_RADIUS_RANGE_MM, MAX_WEIGHT};
 use crate::output::atomic;
 use crate::{Error, Result};
 
 /// The `format` string this build reads and writes.
 pub const FORMAT: &str = "gridfuse-ism/1";
-/// Where the shipped default model lives in the repository.
+/// Where the shipped default model lives in the repository (trained in generated
+/// worlds; `builtin:default`).
 pub const DEFAULT_MODEL_PATH: &str = "fixtures/ism_12_10_1.json";
 /// The shipped default model, embedded so that every command has it without a file.
 const DEFAULT_MODEL_JSON: &str = include_str!("../../fixtures/ism_12_10_1.json");
+/// Where the paper-setup model lives (trained as paper §V: one world, 78 positions ×
+/// 72 headings; `builtin:paper`), for the paper's figures.
+pub const PAPER_MODEL_PATH: &str = "fixtures/ism_paper.json";
+const PAPER_MODEL_JSON: &str = include_str!("../../fixtures/ism_paper.json");
+/// The built-in models by name, for `--model builtin:NAME`.
+pub const BUILTIN_MODELS: [(&str, &str, &str); 2] = [
+    ("default", DEFAULT_MODEL_PATH, DEFAULT_MODEL_JSON),
+    ("paper", PAPER_MODEL_PATH, PAPER_MODEL_JSON),
+];
 
 /// A trained inverse sensor model: the network, the radius its features are scaled by,
 /// its prior and its training record.
@@ -40,6 +51,13 @@ pub struct Model {
     pub radius_mm: f32,
     /// The network's prior p0: the occupied share of its training targets (DESIGN §6–7).
     pub prior: f32,
+    /// The fusion reference p_ref (optional key `fusion_reference`): the output that
+    /// changes nothing when fused with `--prior model` (each update adds
+    /// J(p) − J(p_ref)). Absent: the prior. A network's views of one place are not
+    /// independent, so Bayes with p_ref = p0 over-counts evidence of "occupied" in the
+    /// blur in front of every face; `gridfuse train --calibrate N` picks the p_ref that
+    /// maps its calibration worlds best.
+    pub fusion_reference: Option<f32>,
     /// How it was trained (seed, world, target mode, patterns, MSE, …): a JSON object,
     /// kept as read.
     pub trained: Value,
@@ -53,17 +71,36 @@ impl Model {
             .expect("the embedded default model fixtures/ism_12_10_1.json is valid")
     }
 
-    /// The model at `path`, or the default model when `path` is `None`.
+    /// A built-in model by name: `default` (trained in generated worlds) or `paper` (the
+    /// paper's training setup).
+    pub fn builtin(name: &str) -> Result<Model> {
+        let (_, path, text) = BUILTIN_MODELS
+            .iter()
+            .find(|(n, _, _)| *n == name)
+            .ok_or_else(|| {
+                Error::Usage(format!(
+                    "no built-in model {name:?} (built in: {})",
+                    BUILTIN_MODELS.map(|(n, _, _)| n).join(", ")
+                ))
+            })?;
+        Model::parse(text, Path::new(path))
+    }
+
+    /// The model at `path` (`builtin:NAME` for a built-in one), or the default model when
+    /// `path` is `None`.
     pub fn load_or_default(path: Option<&Path>) -> Result<Model> {
         match path {
-            Some(p) => Model::load(p),
+            Some(p) => match p.to_str().and_then(|s| s.strip_prefix("builtin:")) {
+                Some(name) => Model::builtin(name),
+                None => Model::load(p),
+            },
             None => Ok(Model::default_model()),
         }
     }
 
     /// Loads and validates a model file.
     pub fn load(path: &Path) -> Result<Model> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text = crate::limits::read_text_file(path)?;
         Model::parse(&text, path)
     }
 
@@ -95,11 +132,15 @@ impl Model {
         }
 
         let radius_mm = p.number(p.field(obj, "radius_mm")?, "radius_mm", "radius_mm")?;
-        if radius_mm <= 0.0 {
+        let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
+        if !(r_lo..=r_hi).contains(&radius_mm) {
             return Err(p.err(
                 "radius_mm",
                 "radius_mm",
-                format!("the local-map radius must be positive, got {radius_mm}"),
+                format!(
+                    "the local-map radius must be positive, in [{r_lo}, {r_hi}] mm (a fixed limit of gridfuse), got {}",
+                    crate::limits::num32(radius_mm)
+                ),
             ));
         }
 
@@ -128,6 +169,21 @@ impl Model {
             ));
         }
 
+        let fusion_reference = match obj.get("fusion_reference") {
+            None => None,
+            Some(v) => {
+                let r = p.number(v, "fusion_reference", "fusion_reference")?;
+                if !(r > 0.0 && r < 1.0) {
+                    return Err(p.err(
+                        "fusion_reference",
+                        "fusion_reference",
+                        format!("the fusion reference is a probability strictly between 0 and 1, got {r}"),
+                    ));
+                }
+                Some(r)
+            }
+        };
+
         let w1_rows = p.array(
             p.field(obj, "w1")?,
             "w1",
@@ -140,12 +196,12 @@ impl Model {
             let name = format!("w1[{j}]");
             let vals = p.array(row, "w1", &name, ISM_INPUTS, "weights (one per input)")?;
             for (k, v) in vals.iter().enumerate() {
-                w1[j][k] = p.number(v, "w1", &format!("w1[{j}][{k}]"))?;
+                w1[j][k] = p.weight(v, "w1", &format!("w1[{j}][{k}]"))?;
             }
         }
         let b1 = p.vector::<ISM_HIDDEN>(obj, "b1", "biases (one per hidden unit)")?;
         let w2 = p.vector::<ISM_HIDDEN>(obj, "w2", "weights (one per hidden unit)")?;
-        let b2 = p.number(p.field(obj, "b2")?, "b2", "b2")?;
+        let b2 = p.weight(p.field(obj, "b2")?, "b2", "b2")?;
 
         let trained = match obj.get("trained") {
             None => Value::Object(Map::new()),
@@ -163,6 +219,7 @@ impl Model {
             network: Network { w1, b1, w2, b2 },
             radius_mm,
             prior,
+            fusion_reference,
             trained,
         })
     }
@@ -173,29 +230,47 @@ impl Model {
         let n = &self.network;
         for (j, row) in n.w1.iter().enumerate() {
             for (k, v) in row.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("w1[{j}][{k}] is {v}: weights must be finite"));
+                if !(v.is_finite() && f64::from(v.abs()) <= MAX_WEIGHT) {
+                    return Err(format!(
+                        "w1[{j}][{k}] is {v}: weights must be finite, within ±{MAX_WEIGHT:e}"
+                    ));
                 }
             }
         }
         for (name, vals) in [("b1", &n.b1), ("w2", &n.w2)] {
             for (j, v) in vals.iter().enumerate() {
-                if !v.is_finite() {
-                    return Err(format!("{name}[{j}] is {v}: weights must be finite"));
+                if !(v.is_finite() && f64::from(v.abs()) <= MAX_WEIGHT) {
+                    return Err(format!(
+                        "{name}[{j}] is {v}: weights must be finite, within ±{MAX_WEIGHT:e}"
+                    ));
                 }
             }
         }
-        if !n.b2.is_finite() {
-            return Err(format!("b2 is {}: weights must be finite", n.b2));
+        if !(n.b2.is_finite() && f64::from(n.b2.abs()) <= MAX_WEIGHT) {
+            return Err(format!(
+                "b2 is {}: weights must be finite, within ±{MAX_WEIGHT:e}",
+                n.b2
+            ));
         }
-        if !(self.radius_mm.is_finite() && self.radius_mm > 0.0) {
-            return Err(format!("radius_mm is {}: must be positive", self.radius_mm));
+        let (r_lo, r_hi) = ISM_RADIUS_RANGE_MM;
+        if !(r_lo..=r_hi).contains(&self.radius_mm) {
+            return Err(format!(
+                "radius_mm is {}: must be in [{r_lo}, {r_hi}] mm",
+                self.radius_mm
+            ));
         }
         if !(self.prior > 0.0 && self.prior < 1.0) {
             return Err(format!(
                 "prior is {}: must be strictly between 0 and 1",
                 self.prior
             ));
+        }
+        if let Some(r) = self.fusion_reference {
+            if !(r > 0.0 && r < 1.0) {
+                return Err(format!(
+                    "fusion_reference is {r}: must be strictly between 0 and 1"
+                ));
+            }
         }
         if !self.trained.is_object() {
             return Err("trained must be a JSON object".into());
@@ -215,6 +290,9 @@ impl Model {
         s.push_str(&format!("  \"radius_mm\": {},\n", num(self.radius_mm)));
         s.push_str(&format!("  \"hidden\": {ISM_HIDDEN},\n"));
         s.push_str(&format!("  \"prior\": {},\n", num(self.prior)));
+        if let Some(r) = self.fusion_reference {
+            s.push_str(&format!("  \"fusion_reference\": {},\n", num(r)));
+        }
         s.push_str("  \"w1\": [\n");
         for (j, row) in n.w1.iter().enumerate() {
             let comma = if j + 1 < ISM_HIDDEN { "," } else { "" };
@@ -237,6 +315,12 @@ impl Model {
             .to_json()
             .map_err(|m| Error::invalid(path, format!("refusing to save an invalid model: {m}")))?;
         atomic::write_bytes(path, text.as_bytes())
+    }
+
+    /// The p_ref an update is measured against with `--prior model`: the fusion
+    /// reference when the file has one, else the prior.
+    pub fn reference(&self) -> f32 {
+        self.fusion_reference.unwrap_or(self.prior)
     }
 
     /// The target mode recorded in the training record (`trained.targets`), if any.
@@ -382,6 +466,22 @@ impl Parser<'_> {
         Ok(f)
     }
 
+    /// A weight or bias: a finite number within ±[`MAX_WEIGHT`].
+    fn weight(&self, v: &Value, key: &str, field: &str) -> Result<f32> {
+        let f = self.number(v, key, field)?;
+        if f64::from(f.abs()) > MAX_WEIGHT {
+            return Err(self.err(
+                key,
+                field,
+                format!(
+                    "{} is beyond ±{MAX_WEIGHT:e} (a fixed limit: larger weights overflow the network's sums)",
+                    crate::limits::num32(f)
+                ),
+            ));
+        }
+        Ok(f)
+    }
+
     fn array<'v>(
         &self,
         v: &'v Value,
@@ -414,7 +514,7 @@ impl Parser<'_> {
         let vals = self.array(self.field(obj, key)?, key, key, N, what)?;
         let mut out = [0.0f32; N];
         for (j, v) in vals.iter().enumerate() {
-            out[j] = self.number(v, key, &format!("{key}[{j}]"))?;
+            out[j] = self.weight(v, key, &format!("{key}[{j}]"))?;
         }
         Ok(out)
     }
