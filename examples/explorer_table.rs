@@ -59,10 +59,10 @@ fn main() -> gridfuse::Result<()> {
                     "mark_reading" => p.mark_reading = v,
                     "mark_behind_mm" => p.mark_behind_mm = v,
                     "visit_weight" => p.visit_weight = v,
+                    "dwell_weight" => p.dwell_weight = v,
                     "min_marks" => p.min_marks = v as u32,
                     "fail_penalty" => p.fail_penalty = v as u32,
                     "give_up_penalty" => p.give_up_penalty = v as u32,
-                    "probe_fail_penalty" => p.probe_fail_penalty = v as u32,
                     "stuck_hardness" => p.stuck_hardness = v as u32,
                     "bump_hardness" => p.bump_hardness = v as u32,
                     "cost_noise" => p.cost_noise = v,
@@ -88,6 +88,10 @@ fn main() -> gridfuse::Result<()> {
     println!("|---|---|---|---|---|---|---|---|---|");
     for w in &worlds {
         let world = World::load_or_builtin(Some(Path::new(w)))?;
+        // Generated worlds share names across sizes: label rows by the file's stem.
+        let label = Path::new(w)
+            .file_stem()
+            .map_or(world.name.clone(), |s| s.to_string_lossy().into_owned());
         let space = ReachableSpace::of_world(&world);
         let (mut cov, mut share, mut barely, mut bumps) = (Vec::new(), Vec::new(), 0, 0);
         for seed in seeds.clone() {
@@ -140,7 +144,7 @@ fn main() -> gridfuse::Result<()> {
             }
             println!(
                 "| {} | {seed} | {:.3} | {:.3} {:?} | {} | {} | {} | {} | {}/{}/{}/{} |",
-                world.name,
+                label,
                 r.coverage,
                 r.max_cell_share,
                 r.max_cell,
@@ -163,7 +167,7 @@ fn main() -> gridfuse::Result<()> {
         let max = |v: &[f64]| v.iter().cloned().fold(0.0, f64::max);
         println!(
             "| **{}** | mean (min) | **{:.3}** ({:.3}) | {:.3} (max {:.3}) | {:.0} | {:.0} | | | |",
-            world.name,
+            label,
             cov.iter().sum::<f64>() / n,
             min(&cov),
             share.iter().sum::<f64>() / n,

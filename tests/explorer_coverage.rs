@@ -213,3 +213,46 @@ fn same_seed_same_path_other_seed_other_path() {
     assert_eq!(a, path(7));
     assert_ne!(a, path(8));
 }
+
+/// `eval::coverage` and the generator's `eval::reachable` agree on the reachable space.
+#[test]
+fn reachable_space_agrees_with_the_generators_raster() {
+    for name in ["l_room", "serpentine", "cluttered", "diagonal", "door_80"] {
+        let world = fixture(name);
+        let ours = ReachableSpace::of_world(&world);
+        let (theirs, cols, rows) = gridfuse::eval::reachable::reachable_space(&world, 5.0, 30.0);
+        assert_eq!((ours.cols, ours.rows), (cols, rows), "{name}");
+        assert!(ours.cells == theirs, "{name}: the rasters differ");
+    }
+}
+
+/// Generated worlds (`gridfuse world-gen`), 1000 stops: the acceptance targets — at
+/// least 0.9 of the reachable space where no passage is narrower than 100 mm, 0.8 with
+/// one, and no 50 mm cell holding more than 5 % of the stops. (Measured on 48 worlds —
+/// four kinds, 800², 1200² and 1600 × 1000 mm, generator seeds 1–4 — with run seeds 1–3:
+/// coverage 0.999 on average, the least 0.942, the largest cell share 4.9 %.)
+#[test]
+fn generated_worlds_meet_the_exploration_targets() {
+    use gridfuse::eval::world_gen::{generate, GenConfig, WorldKind};
+    let cases = [
+        (WorldKind::Corridor, 1, [1200.0, 1200.0]),
+        (WorldKind::Mixed, 3, [1200.0, 1200.0]),
+        (WorldKind::Room, 2, [1600.0, 1000.0]),
+        (WorldKind::Clutter, 2, [800.0, 800.0]),
+    ];
+    for (kind, seed, size_mm) in cases {
+        let g = generate(&GenConfig {
+            kind,
+            seed,
+            size_mm,
+            min_passage_mm: None,
+        })
+        .unwrap();
+        let (poses, _) = run(&g.world, 1, ExplorerKind::Frontier);
+        let r = explore_report(&g.world, &poses);
+        let target = if g.min_passage_mm < 100.0 { 0.8 } else { 0.9 };
+        let what = format!("{kind} seed {seed} (narrowest {:.0} mm)", g.min_passage_mm);
+        assert!(r.coverage >= target, "{what}: {r:?}");
+        assert!(r.max_cell_share <= 0.05, "{what}: {r:?}");
+    }
+}

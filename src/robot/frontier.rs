@@ -27,14 +27,16 @@
 //!   wall) do not stop or reverse the robot.
 //! - **oscillation.** Hard turns that flip sign step after step (the two sides
 //!   answering each other in a gap) start a straight run with Braitenberg's turn damped.
-//! - **a way out that goes somewhere new.** After a bump, when stuck (the simulator's
-//!   stuck detection on raw dead reckoning) or when a target takes more than its step
-//!   budget, the target is penalised (a frontier cell is given up after three failures,
-//!   a probe after one), the cell the robot is in gets harder to pass (the planner routes
-//!   around it), the robot backs off, turns in place toward a newly planned target and
-//!   holds that heading for [`FrontierParams::commit_steps`] (a minimum straight run;
+//! - **a way out that goes somewhere new.** After a bump or when stuck (the simulator's
+//!   stuck detection on raw dead reckoning) the target is penalised, the cell the robot
+//!   is in and the one it was about to enter get harder to pass (the planner routes
+//!   around them), and the robot backs off, turns in place toward a newly planned target
+//!   and holds that heading for [`FrontierParams::commit_steps`] (a minimum straight run;
 //!   Braitenberg still avoids obstacles). An escape soon after another is random instead
-//!   (a spin of random direction and length, as the wanderer's), which breaks loops.
+//!   (a spin of random direction and length, as the wanderer's), which breaks loops. A
+//!   target that takes more than its step budget is penalised too. A frontier cell is
+//!   given up after three failures; a failed probe gives up the cell and the frontier
+//!   cells behind it.
 //! - **fading evidence.** Every [`FrontierParams::fade_steps`] the sightings, penalties
 //!   and hardness halve, so that a passage closed by a few stray sightings or unlucky
 //!   attempts opens again while obstacles the robot keeps seeing stay sighted.
@@ -95,6 +97,9 @@ pub struct FrontierParams {
     /// Target cost per sight of a cell to revisit (see [`VisitMemory::plan`]), cells
     /// of path.
     pub visit_weight: f64,
+    /// Target cost per step spent in a cell to revisit, cells of path (corners and
+    /// pockets are seen little but take long to leave).
+    pub dwell_weight: f64,
     /// Sightings that make a never-visited cell an obstacle for the planner.
     pub min_marks: u32,
     /// Penalty added to a target's cell when an attempt on it fails, cells of path.
@@ -102,9 +107,6 @@ pub struct FrontierParams {
     /// Penalty at which a never-visited cell is given up (no longer a target nor
     /// passable; see [`VisitMemory`]).
     pub give_up_penalty: u32,
-    /// Penalty added to a sighted cell when a probe of it fails (`give_up_penalty`:
-    /// one try).
-    pub probe_fail_penalty: u32,
     /// Added to the cost of passing through the cell where the robot got stuck, cells.
     pub stuck_hardness: u32,
     /// Added to the cost of passing through the cell where the robot bumped, cells.
@@ -165,10 +167,10 @@ impl Default for FrontierParams {
             mark_reading: 150.0,
             mark_behind_mm: 25.0,
             visit_weight: 1.0,
+            dwell_weight: 0.0,
             min_marks: 2,
             fail_penalty: 12,
             give_up_penalty: 36,
-            probe_fail_penalty: 36,
             stuck_hardness: 8,
             bump_hardness: 2,
             diagonal_clear_reading: 800.0,
@@ -186,17 +188,6 @@ impl Default for FrontierParams {
             fade_steps: 2000,
             commit_steps: 12,
             max_turn_steps: 12,
-        }
-    }
-}
-
-impl FrontierParams {
-    /// The penalty of a failed attempt on a target: `probe_fail_penalty` for a probe of
-    /// a sighted cell, else `fail_penalty`.
-    pub fn penalty_for(&self, kind: TargetKind) -> u32 {
-        match kind {
-            TargetKind::Marked => self.probe_fail_penalty,
-            _ => self.fail_penalty,
         }
     }
 }
@@ -346,7 +337,7 @@ impl FrontierExplorer {
         if over_budget {
             let t = self.plan.as_ref().expect("a plan").target;
             let kind = self.plan.as_ref().expect("a plan").kind;
-            memory.penalize(t, p.penalty_for(kind));
+            fail(memory, t, kind, &p);
             self.escapes += 1;
         }
         if self.plan.is_none() || reached || over_budget || self.since_plan >= p.replan_steps {
@@ -495,10 +486,15 @@ impl FrontierExplorer {
         self.escapes += 1;
         if let (Some(m), Some(est)) = (self.memory.as_mut(), self.last_est) {
             let here = m.cell_of(est.x, est.y);
-            if let Some(pl) = &self.plan {
-                m.penalize(pl.target, p.penalty_for(pl.kind));
-            }
             m.harden(here, hardness);
+            if let Some(pl) = &self.plan {
+                fail(m, pl.target, pl.kind, &p);
+                // The cell it was trying to enter next is as hard (a dark wall may read
+                // too little to be sighted, yet stop the robot).
+                if let Some(&next) = pl.path.iter().skip_while(|&&c| c != here).nth(1) {
+                    m.harden(next, hardness);
+                }
+            }
             self.replan(here, true, rng);
         }
         // Escapes in quick succession: the planned way out keeps failing here, so the
@@ -528,6 +524,7 @@ impl FrontierExplorer {
     fn weights(&self) -> PlanWeights {
         PlanWeights {
             visit: self.params.visit_weight,
+            dwell: self.params.dwell_weight,
         }
     }
 
@@ -574,6 +571,15 @@ impl FrontierExplorer {
         let c = memory.centre(*plan.path.get(k).unwrap_or(&plan.target));
         let (dx, dy) = (c[0] - est.x, c[1] - est.y);
         (dx.hypot(dy) > 1e-9).then(|| dy.atan2(dx))
+    }
+}
+
+/// A failed attempt on a target: a probe gives up the cell and what lies behind it,
+/// other targets cost `fail_penalty` more.
+fn fail(memory: &mut VisitMemory, target: Cell, kind: TargetKind, p: &FrontierParams) {
+    match kind {
+        TargetKind::Marked => memory.give_up_behind(target),
+        _ => memory.penalize(target, p.fail_penalty),
     }
 }
 

@@ -59,6 +59,8 @@ const MARGIN: i32 = 8;
 pub struct PlanWeights {
     /// Per sight of a [`TargetKind::Revisit`] cell.
     pub visit: f64,
+    /// Per step spent in a [`TargetKind::Revisit`] cell.
+    pub dwell: f64,
 }
 
 /// What a planner found: the target cell, its cost and the path to it (start first).
@@ -206,6 +208,21 @@ impl VisitMemory {
         }
     }
 
+    /// A failed probe of `c`: `c` and the frontier cells next to it that made it
+    /// promising are given up (the robot could not get through to them here).
+    pub fn give_up_behind(&mut self, c: Cell) {
+        let amount = self.give_up_penalty;
+        let behind: Vec<Cell> = [(1, 0), (-1, 0), (0, 1), (0, -1)]
+            .iter()
+            .map(|&(dx, dy)| (c.0 + dx, c.1 + dy))
+            .filter(|&n| self.target_kind(n) == TargetKind::Frontier)
+            .collect();
+        self.penalize(c, amount);
+        for n in behind {
+            self.penalize(n, amount);
+        }
+    }
+
     /// Adds `amount` to the cost of passing through a cell.
     pub fn harden(&mut self, c: Cell, amount: u32) {
         let s = self.state_mut(c);
@@ -275,7 +292,7 @@ impl VisitMemory {
             };
             let mut cost = d as f64 + noise() + s.penalty as f64;
             if kind == TargetKind::Revisit {
-                cost += weights.visit * s.seen as f64;
+                cost += weights.visit * s.seen as f64 + weights.dwell * s.visits as f64;
             }
             if best.is_none_or(|(br, bc, _, _)| rank < br || (rank == br && cost < bc)) {
                 best = Some((rank, cost, i, kind));
@@ -441,7 +458,10 @@ mod tests {
         }
         m.mark(-25.0, 25.0);
         // Only (4, 1) and (5, 0) are frontier cells; either beats the nearer ones.
-        let w = PlanWeights { visit: 0.0 };
+        let w = PlanWeights {
+            visit: 0.0,
+            dwell: 0.0,
+        };
         let p = m.plan((0, 0), &w, || 0.0).unwrap();
         assert_eq!(p.kind, TargetKind::Frontier);
         assert!(p.target == (5, 0) || p.target == (4, 1), "{p:?}");
