@@ -157,8 +157,9 @@ fn run(world: &World, seed: u64, explorer: ExplorerKind) -> (Vec<Pose>, usize) {
 /// covers at least 95 % of the reachable space, no 50 mm cell holds more than 5 % of
 /// the stops, and it bumps little. Measured over seeds 1–40 (`examples/explorer_table`):
 /// the least coverage 1.000 on l_room, serpentine, wall_circles, door_80 and diagonal,
-/// 0.998 on cluttered, 0.906 on corridor_maze (one seed; the next least 0.968); the
-/// largest cell share 4.3 % (corridor_maze); at most 11 bumps in a run.
+/// 0.998 on cluttered; on corridor_maze 6 of 40 runs stay below 0.95 (the least 0.773),
+/// seed 1 is not one of them. The largest cell share 4.2 % (corridor_maze), at most 10
+/// bumps in a run.
 #[test]
 fn the_frontier_explorer_covers_hard_worlds_without_traps() {
     let cases: [(&str, &[u64]); 7] = [
@@ -230,7 +231,8 @@ fn reachable_space_agrees_with_the_generators_raster() {
 /// least 0.9 of the reachable space where no passage is narrower than 100 mm, 0.8 with
 /// one, and no 50 mm cell holding more than 5 % of the stops. (Measured on 48 worlds —
 /// four kinds, 800², 1200² and 1600 × 1000 mm, generator seeds 1–4 — with run seeds 1–3:
-/// coverage 0.999 on average, the least 0.942, the largest cell share 4.9 %.)
+/// coverage 0.998 on average, the least 0.852 (a corridor world with a 94 mm passage),
+/// the largest cell share 5.0 %.)
 #[test]
 fn generated_worlds_meet_the_exploration_targets() {
     use gridfuse::eval::world_gen::{generate, GenConfig, WorldKind};

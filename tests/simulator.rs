@@ -235,8 +235,8 @@ fn a_step_into_a_wall_is_cut_short_and_never_overlaps() {
 /// A long arena with a cylinder 100 mm below the top wall: without stuck detection the
 /// Braitenberg wanderer sat between them for 958 of 1000 stops (its two sides cancel).
 /// Both explorers get out here (this world is `tests/fixtures/worlds/long_room.toml`
-/// less two obstacles; there the wanderer still piles up to 15 % of its stops in one
-/// 50 mm cell, the frontier explorer at most 2.6 %).
+/// less two obstacles; there the wanderer still piles up to 15.5 % of its stops in one
+/// 50 mm cell over seeds 1–40, the frontier explorer at most 3.0 %).
 #[test]
 fn the_explorer_escapes_braitenberg_traps() {
     let text = r#"
