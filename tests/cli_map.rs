@@ -58,13 +58,15 @@ fn map_all_rules_writes_every_output_then_fuse_rerenders_at_another_resolution()
         m["stops_fused"].as_u64().unwrap() + m["stops_skipped"].as_u64().unwrap(),
         120
     );
-    // Re-render the recorded run at 4 mm cells, without a world: no metrics.
+    // Re-render the recorded run at 4 mm cells, without the world its header names: no
+    // metrics.
     let log = out.join("run.jsonl");
     let coarse = dir.path().join("coarse");
     let (code, _, err) = gridfuse(&[
         "fuse",
         "--log",
         log.to_str().unwrap(),
+        "--no-world",
         "--cell-mm",
         "4",
         "--size",

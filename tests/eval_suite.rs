@@ -74,5 +74,9 @@ fn the_small_suite_holds_its_floor() {
     );
     assert!(net.mean_iou >= 0.40, "mean IoU {}", net.mean_iou);
     assert!(net.min_iou >= 0.30, "min IoU {}", net.min_iou);
-    assert!(ana.mean_iou > 0.2, "the analytic baseline maps too: {}", ana.mean_iou);
+    assert!(
+        ana.mean_iou > 0.2,
+        "the analytic baseline maps too: {}",
+        ana.mean_iou
+    );
 }

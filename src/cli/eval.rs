@@ -121,13 +121,16 @@ fn suite_models(a: &Args) -> Result<Vec<SuiteModel>> {
     }
     for p in &a.models {
         models.push(SuiteModel {
-            name: p.to_str().and_then(|s| s.strip_prefix("builtin:")).map_or_else(
-                || {
-                    p.file_stem()
-                        .map_or("model".into(), |s| s.to_string_lossy().into_owned())
-                },
-                |n| format!("network-{n}"),
-            ),
+            name: p
+                .to_str()
+                .and_then(|s| s.strip_prefix("builtin:"))
+                .map_or_else(
+                    || {
+                        p.file_stem()
+                            .map_or("model".into(), |s| s.to_string_lossy().into_owned())
+                    },
+                    |n| format!("network-{n}"),
+                ),
             model: SensorModel::Learned(Model::load_or_default(Some(p))?),
         });
     }

@@ -4,17 +4,17 @@ use std::path::{Path, PathBuf};
 
 use clap::Args as ClapArgs;
 
-use crate::cli::map_args::MapArgs;
+use crate::cli::map_args::{check_fusable, MapArgs};
 use crate::cli::simulate::{summary_line, RunArgs};
 use crate::limits;
 use crate::output::{check_not_input, AtomicDir};
 use crate::pipeline::map_job::{metrics_markdown, select_stops, write_outputs, RunInfo};
-use crate::pipeline::{Backend, MapJob};
+use crate::pipeline::{Backend, MapGrid, MapJob, StopsOutside};
 use crate::robot::simulator::simulate;
 use crate::robot::IrModel;
 use crate::runlog::RunLog;
 use crate::world::World;
-use crate::Result;
+use crate::{Error, Result};
 
 /// Simulate (with UMBmark-calibrated odometry and periodic correction by default) and
 /// map; writes map.png, map.pgm/.yaml, map.npy, metrics.json and run.jsonl into --out.
@@ -55,12 +55,36 @@ pub fn map_log_bytes(
     out: &Path,
 ) -> Result<()> {
     let model = m.load_model()?;
-    let options = m.options(world)?;
-    let selected = select_stops(
-        log,
-        &options.stop_policy(),
-        log_file.unwrap_or(Path::new("(simulated run)")),
-    )?;
+    let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
+    let options = m.options_for_log(world, log, log_path, model.radius_mm())?;
+    let selected = select_stops(log, &options.stop_policy(), log_path)?;
+    check_fusable(log, &selected, log_path)?;
+    let grid = MapGrid {
+        cols: options.cols,
+        rows: options.rows,
+        origin_mm: options.origin_mm,
+    };
+    let extent = grid.extent(options.cell_mm);
+    let outside = StopsOutside::count(&selected.stops, &extent, model.radius_mm());
+    if outside.missed == outside.total {
+        return Err(Error::invalid(
+            log_path,
+            format!(
+                "no fused stop lies on the map: {}; give an --extent-mm that covers the run, or leave out --size, --extent-mm and --world so that the map follows it",
+                outside.describe(&extent)
+            ),
+        ));
+    }
+    if outside.outside > 0 {
+        eprintln!("gridfuse: warning: {}", outside.describe(&extent));
+    }
+    if m.follows_run(world) {
+        eprintln!(
+            "gridfuse: the map follows the run: x {}..{}, y {}..{} mm ({}x{} cells of {} mm; --extent-mm or --world to choose)",
+            extent.min_mm[0], extent.max_mm[0], extent.min_mm[1], extent.max_mm[1],
+            options.cols, options.rows, options.cell_mm
+        );
+    }
     if m.verbose {
         eprintln!(
             "gridfuse: mapping {} stops on {}",

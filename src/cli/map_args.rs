@@ -1,6 +1,6 @@
 //! Mapping options shared by `map` and `fuse`.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use clap::Args as ClapArgs;
 
@@ -9,9 +9,12 @@ use crate::ism::analytic::AnalyticIsm;
 use crate::ism::model_file::Model;
 use crate::ism::{IsmKind, SensorModel};
 use crate::limits::{self, MemoryArg};
+use crate::pipeline::extent::{MapExtent, MapGrid, AUTO_MARGIN_MM};
+use crate::pipeline::map_job::{select_stops, SelectedStops};
 use crate::pipeline::{
     BackendChoice, MapOptions, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy,
 };
+use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -69,12 +72,18 @@ pub struct MapArgs {
     /// Cell edge, mm.
     #[arg(long, default_value_t = crate::constants::MAP_CELL_MM)]
     pub cell_mm: f32,
-    /// Map size in cells, COLSxROWS (default: the world's extent at --cell-mm, else 800x800).
+    /// Map size in cells, COLSxROWS, from --origin-mm (default: the world's extent at
+    /// --cell-mm; without a world, the run's poses grown by R and a margin).
     #[arg(long, value_name = "COLSxROWS")]
     pub size: Option<String>,
-    /// World position of the map's lower-left corner, mm.
-    #[arg(long, value_name = "X,Y", default_value = "0,0")]
-    pub origin_mm: String,
+    /// World position of the map's lower-left corner, mm (default 0,0; with --size or a
+    /// world).
+    #[arg(long, value_name = "X,Y", allow_hyphen_values = true)]
+    pub origin_mm: Option<String>,
+    /// The map's extent in the world, mm: lower-left X0,Y0 to upper-right X1,Y1, covered
+    /// at --cell-mm (instead of --size and --origin-mm).
+    #[arg(long, value_name = "X0,Y0,X1,Y1", allow_hyphen_values = true, conflicts_with_all = ["size", "origin_mm"])]
+    pub extent_mm: Option<String>,
     /// Name the GPU adapter and print progress details.
     #[arg(long, short)]
     pub verbose: bool,
@@ -203,41 +212,7 @@ impl MapArgs {
                 self.cell_mm
             )));
         }
-        let (cols, rows) = match (&self.size, world) {
-            (Some(s), _) => {
-                let (c, r) = crate::cli::bench::parse_size(s)
-                    .map_err(|e| Error::Usage(format!("--size {e}")))?;
-                limits::check_map_cells(&format!("--size {s}"), c, r)?;
-                (c, r)
-            }
-            (None, Some(w)) => {
-                let what = format!(
-                    "--cell-mm {} over the world's extent {} x {} mm",
-                    self.cell_mm, w.size_mm[0], w.size_mm[1]
-                );
-                let too_big = || {
-                    Error::Usage(format!(
-                        "{what} gives more than the limit of {} cells per map (a fixed limit: use larger cells with --cell-mm or a smaller --size)",
-                        limits::MAX_MAP_CELLS
-                    ))
-                };
-                let c =
-                    limits::cells_along(w.size_mm[0], self.cell_mm as f64).ok_or_else(too_big)?;
-                let r =
-                    limits::cells_along(w.size_mm[1], self.cell_mm as f64).ok_or_else(too_big)?;
-                limits::check_map_cells(&what, c, r)?;
-                (c, r)
-            }
-            (None, None) => (crate::constants::MAP_CELLS, crate::constants::MAP_CELLS),
-        };
-        let (ox, oy): (f32, f32) = pair(&self.origin_mm, ',', "--origin-mm")?;
-        let m = limits::MAX_COORD_MM as f32;
-        if !(ox.is_finite() && oy.is_finite() && ox.abs() <= m && oy.abs() <= m) {
-            return Err(Error::Usage(format!(
-                "--origin-mm must be two finite numbers within ±{m:e} mm, got {:?}",
-                self.origin_mm
-            )));
-        }
+        let grid = self.grid(world)?;
         for (name, v) in [
             ("--repeat-mm", self.repeat_mm),
             ("--repeat-deg", self.repeat_deg),
@@ -273,9 +248,131 @@ impl MapArgs {
             },
             repeats,
             cell_mm: self.cell_mm,
-            cols,
-            rows,
-            origin_mm: [ox, oy],
+            cols: grid.cols,
+            rows: grid.rows,
+            origin_mm: grid.origin_mm,
         })
     }
+
+    /// Whether the map's extent follows the run: no world, no --size, no --extent-mm.
+    pub fn follows_run(&self, world: Option<&World>) -> bool {
+        world.is_none() && self.size.is_none() && self.extent_mm.is_none()
+    }
+
+    /// The grid the options ask for. When the map follows the run
+    /// ([`MapArgs::follows_run`]) it is a stand-in of 800x800 cells at the origin, which
+    /// [`MapArgs::options_for_log`] replaces by the run's extent.
+    fn grid(&self, world: Option<&World>) -> Result<MapGrid> {
+        if let Some(e) = &self.extent_mm {
+            let extent = MapExtent::parse(e)?;
+            return extent.grid(
+                self.cell_mm,
+                &format!("--extent-mm {e} at --cell-mm {}", self.cell_mm),
+            );
+        }
+        let origin = match &self.origin_mm {
+            None => [0.0, 0.0],
+            Some(o) => {
+                let (ox, oy): (f32, f32) = pair(o, ',', "--origin-mm")?;
+                let m = limits::MAX_COORD_MM as f32;
+                if !(ox.is_finite() && oy.is_finite() && ox.abs() <= m && oy.abs() <= m) {
+                    return Err(Error::Usage(format!(
+                        "--origin-mm must be two finite numbers within ±{m:e} mm, got {o:?}"
+                    )));
+                }
+                [ox, oy]
+            }
+        };
+        match (&self.size, world) {
+            (Some(s), _) => {
+                let (cols, rows) = crate::cli::bench::parse_size(s)
+                    .map_err(|e| Error::Usage(format!("--size {e}")))?;
+                limits::check_map_cells(&format!("--size {s}"), cols, rows)?;
+                Ok(MapGrid {
+                    cols,
+                    rows,
+                    origin_mm: origin,
+                })
+            }
+            (None, Some(w)) => {
+                let what = format!(
+                    "--cell-mm {} over the world's extent {} x {} mm",
+                    self.cell_mm, w.size_mm[0], w.size_mm[1]
+                );
+                let o = [origin[0] as f64, origin[1] as f64];
+                let e = MapExtent {
+                    min_mm: o,
+                    max_mm: [o[0] + w.size_mm[0], o[1] + w.size_mm[1]],
+                };
+                e.grid(self.cell_mm, &what)
+            }
+            (None, None) => {
+                if self.origin_mm.is_some() {
+                    return Err(Error::Usage(
+                        "--origin-mm goes with --size (or give the whole extent with --extent-mm X0,Y0,X1,Y1); \
+                         without them and without a world the map follows the run"
+                            .into(),
+                    ));
+                }
+                Ok(MapGrid {
+                    cols: crate::constants::MAP_CELLS,
+                    rows: crate::constants::MAP_CELLS,
+                    origin_mm: [0.0, 0.0],
+                })
+            }
+        }
+    }
+
+    /// The options for mapping `log`: [`MapArgs::options`], with the extent fitted to
+    /// the fused stops' poses (grown by the model's `radius_mm` and a margin) when the
+    /// map follows the run. A log with no stop to fuse is an error naming `log_path`.
+    pub fn options_for_log(
+        &self,
+        world: Option<&World>,
+        log: &RunLog,
+        log_path: &Path,
+        radius_mm: f32,
+    ) -> Result<MapOptions> {
+        let mut o = self.options(world)?;
+        if self.follows_run(world) {
+            let selected = select_stops(log, &o.stop_policy(), log_path)?;
+            check_fusable(log, &selected, log_path)?;
+            let extent =
+                MapExtent::around_stops(&selected.stops, radius_mm).expect("stops checked above");
+            let g = extent.snapped_grid(
+                self.cell_mm,
+                &format!(
+                    "the run's extent ({} x {} mm, its poses grown by R + {AUTO_MARGIN_MM} mm) at --cell-mm {}",
+                    extent.size_mm()[0].round(),
+                    extent.size_mm()[1].round(),
+                    self.cell_mm
+                ),
+            )?;
+            o.cols = g.cols;
+            o.rows = g.rows;
+            o.origin_mm = g.origin_mm;
+        }
+        Ok(o)
+    }
+}
+
+/// Refuses a log with no stops, or none left to fuse after the selection.
+pub fn check_fusable(log: &RunLog, selected: &SelectedStops, log_path: &Path) -> Result<()> {
+    if log.stops.is_empty() {
+        return Err(Error::invalid(
+            log_path,
+            "the log has no stops (a header line and nothing after it): nothing to map",
+        ));
+    }
+    if selected.stops.is_empty() {
+        return Err(Error::invalid(
+            log_path,
+            format!(
+                "none of the {} stops can be fused ({} with a saturated reading, {} repeats): nothing to map \
+                 (--saturation keep and --repeats fuse fuse them anyway)",
+                selected.total, selected.skipped_saturated, selected.skipped_repeats
+            ),
+        ));
+    }
+    Ok(())
 }

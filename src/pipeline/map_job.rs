@@ -177,20 +177,36 @@ pub struct RunInfo<'a> {
     pub log_bytes: Option<&'a [u8]>,
 }
 
+/// An f32 as the JSON number it prints as (`0.2`, not `0.20000000298023224`).
+pub fn json_f32(v: f32) -> Value {
+    format!("{v}")
+        .parse::<f64>()
+        .ok()
+        .and_then(serde_json::Number::from_f64)
+        .map_or(Value::Null, Value::Number)
+}
+
 fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
     let o = info.options;
+    let f = json_f32;
+    let extent = [
+        o.origin_mm[0],
+        o.origin_mm[1],
+        o.origin_mm[0] + o.cols as f32 * o.cell_mm,
+        o.origin_mm[1] + o.rows as f32 * o.cell_mm,
+    ];
     let mut v = json!({
         "rule": r.rule.name(),
-        "pim_k": r.rule.k(),
         "prior": match r.prior { PriorMode::Model => "model", PriorMode::None => "none" },
         "backend": info.backend,
         "model": info.model_source,
         "poses": match o.poses { PoseSource::Odometry => "odometry", PoseSource::Truth => "truth" },
-        "cell_mm": o.cell_mm,
+        "cell_mm": f(o.cell_mm),
         "size": [o.cols, o.rows],
-        "origin_mm": o.origin_mm,
-        "eps": o.eps,
-        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![a, b]),
+        "origin_mm": o.origin_mm.map(f),
+        "extent_mm": extent.map(f),
+        "eps": f(o.eps),
+        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![f(a), f(b)]),
         "stops_total": info.selected.total,
         "stops_fused": info.selected.stops.len(),
         "stops_skipped": info.selected.skipped_saturated + info.selected.skipped_repeats,
@@ -199,6 +215,9 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
         "saturation": match o.saturation { SaturationPolicy::Skip => "skip", SaturationPolicy::Keep => "keep" },
         "repeats": match o.repeats { RepeatPolicy::Skip(_) => "skip", RepeatPolicy::Fuse => "fuse" },
     });
+    if let FusionRule::PimPower { k } = r.rule {
+        v["pim_k"] = f(k);
+    }
     if let Some((mm, deg)) = mean_pose_error(info.log) {
         v["mean_pose_error_mm"] = json!(mm);
         v["mean_heading_error_deg"] = json!(deg);

@@ -2,9 +2,11 @@
 //! → stops to fuse → global maps on a backend → outputs and metrics.
 
 pub mod backend;
+pub mod extent;
 pub mod map_job;
 pub mod stop_selection;
 
 pub use backend::{Backend, BackendChoice};
+pub use extent::{MapExtent, MapGrid, StopsOutside};
 pub use map_job::{MapJob, MapOptions};
 pub use stop_selection::{PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, StopPolicy};

@@ -1,6 +1,7 @@
 //! The run log: what a robot knew at each stop, enough to re-render the map.
 //!
-//! Line 1: `{"format": "gridfuse-log/1", "world": …, "seed": …, "robot": {…}, …}`.
+//! Line 1: `{"format": "gridfuse-log/1", "length_unit": "mm", "angle_unit": "deg", "world": …, …}`
+//! (only `format` is required; units default to mm and degrees).
 //! Then one line per stop: `{"stop": i, "odom_pose": [x_mm, y_mm, θ_deg], "true_pose":
 //! [...] (optional), "readings": [[8 ints] × n], "sensors": [8 averaged], "calibrated": bool, …}`.
 //! Unknown fields are ignored; a missing or bad required field is an error naming the line.
@@ -19,11 +20,19 @@ use crate::{Error, Result};
 /// The format string of the header.
 pub const LOG_FORMAT: &str = "gridfuse-log/1";
 
-/// The header line. Fields other than `format` are informative; a real robot's log may
-/// carry only `format`.
+/// The header line. Only `format` is required: a real robot's log may carry nothing
+/// else. `length_unit` and `angle_unit` say how the stops' poses are written (mm and
+/// degrees when absent); the other fields are informative (docs/FORMATS.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
 pub struct LogHeader {
+    /// Always [`LOG_FORMAT`].
     pub format: String,
+    /// Unit of the poses' and corrections' x and y: `mm` (the default) or `m`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub length_unit: Option<String>,
+    /// Unit of the poses' and corrections' heading: `deg` (the default) or `rad`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub angle_unit: Option<String>,
     /// World name (simulated runs).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub world: Option<String>,
@@ -65,8 +74,107 @@ pub struct LogStop {
 /// A whole run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunLog {
+    /// The header line.
     pub header: LogHeader,
+    /// The stops, in log order, poses converted to mm and radians.
     pub stops: Vec<LogStop>,
+}
+
+/// How a log writes its poses: the header's `length_unit` and `angle_unit`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseUnits {
+    /// Millimetres per file unit of x and y (1 for `mm`, 1000 for `m`).
+    pub mm_per_unit: f64,
+    /// Whether headings are in radians (`rad`) rather than degrees (`deg`).
+    pub radians: bool,
+}
+
+impl Default for PoseUnits {
+    fn default() -> Self {
+        PoseUnits {
+            mm_per_unit: 1.0,
+            radians: false,
+        }
+    }
+}
+
+impl PoseUnits {
+    /// The units a header names; an unknown unit is an error naming the field.
+    pub fn of(header: &LogHeader, path: &Path, line: usize) -> Result<PoseUnits> {
+        let mm_per_unit = match header.length_unit.as_deref() {
+            None | Some("mm") => 1.0,
+            Some("m") => 1000.0,
+            Some(o) => {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    "length_unit",
+                    format!("must be \"mm\" or \"m\", got {o:?}"),
+                ))
+            }
+        };
+        let radians = match header.angle_unit.as_deref() {
+            None | Some("deg") => false,
+            Some("rad") => true,
+            Some(o) => {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    "angle_unit",
+                    format!("must be \"deg\" or \"rad\", got {o:?}"),
+                ))
+            }
+        };
+        Ok(PoseUnits {
+            mm_per_unit,
+            radians,
+        })
+    }
+
+    /// A pose written `[x, y, θ]` in these units, in mm and radians.
+    pub fn pose(&self, v: [f64; 3]) -> Pose {
+        let theta = if self.radians {
+            v[2]
+        } else {
+            v[2].to_radians()
+        };
+        Pose::new(v[0] * self.mm_per_unit, v[1] * self.mm_per_unit, theta)
+    }
+
+    /// A `[dx, dy, dθ]` correction in these units, as `[mm, mm, degrees]`.
+    pub fn correction(&self, v: [f64; 3]) -> [f64; 3] {
+        let dt = if self.radians {
+            v[2].to_degrees()
+        } else {
+            v[2]
+        };
+        [v[0] * self.mm_per_unit, v[1] * self.mm_per_unit, dt]
+    }
+}
+
+/// Largest |x| and |y| (mm) below which every pose of a log in mm looks like metres.
+pub const METRE_LIKE_MM: f64 = 20.0;
+
+impl RunLog {
+    /// A warning when the poses look like metres in a millimetre log: the log has no
+    /// `length_unit` (or says `mm`) and every odometric position lies within
+    /// ±[`METRE_LIKE_MM`] (a Khepera is 58 mm across, so no real run fits in that).
+    pub fn unit_warning(&self) -> Option<String> {
+        if self.header.length_unit.as_deref().unwrap_or("mm") != "mm" || self.stops.is_empty() {
+            return None;
+        }
+        let all_small = self
+            .stops
+            .iter()
+            .all(|s| s.odom_pose.x.abs() <= METRE_LIKE_MM && s.odom_pose.y.abs() <= METRE_LIKE_MM);
+        all_small.then(|| {
+            format!(
+                "all {} poses lie within ±{METRE_LIKE_MM} mm of the origin: if they are in metres (and radians), \
+                 say so in the header with \"length_unit\": \"m\" (and \"angle_unit\": \"rad\")",
+                self.stops.len()
+            )
+        })
+    }
 }
 
 impl LogHeader {
@@ -83,19 +191,38 @@ fn round3(v: f64) -> f64 {
     (v * 1000.0).round() / 1000.0
 }
 
-fn pose_json(p: Pose) -> Value {
+fn pose_json(p: Pose, units: &PoseUnits) -> Value {
     let f = p.to_file();
-    Value::from(vec![round3(f[0]), round3(f[1]), round3(f[2])])
+    if units.mm_per_unit == 1.0 && !units.radians {
+        return Value::from(vec![round3(f[0]), round3(f[1]), round3(f[2])]);
+    }
+    // Metres keep micrometres, radians about 1e-6 degrees: as fine as round3 in mm/deg.
+    let round6 = |v: f64| (v * 1e6).round() / 1e6;
+    let theta = if units.radians {
+        round6(f[2].to_radians())
+    } else {
+        round3(f[2])
+    };
+    Value::from(vec![
+        round6(f[0] / units.mm_per_unit),
+        round6(f[1] / units.mm_per_unit),
+        theta,
+    ])
 }
 
 impl LogStop {
-    /// The stop as one JSON object.
+    /// The stop as one JSON object, poses in mm and degrees.
     pub fn to_json(&self) -> Value {
+        self.to_json_in(&PoseUnits::default())
+    }
+
+    /// The stop as one JSON object, poses and correction in `units`.
+    pub fn to_json_in(&self, units: &PoseUnits) -> Value {
         let mut m = Map::new();
         m.insert("stop".into(), self.stop.into());
-        m.insert("odom_pose".into(), pose_json(self.odom_pose));
+        m.insert("odom_pose".into(), pose_json(self.odom_pose, units));
         if let Some(t) = self.true_pose {
-            m.insert("true_pose".into(), pose_json(t));
+            m.insert("true_pose".into(), pose_json(t, units));
         }
         m.insert(
             "readings".into(),
@@ -107,7 +234,21 @@ impl LogStop {
         );
         m.insert("calibrated".into(), self.calibrated.into());
         if let Some(c) = self.correction {
-            m.insert("correction".into(), Value::from(c.map(round3).to_vec()));
+            let c = [
+                c[0] / units.mm_per_unit,
+                c[1] / units.mm_per_unit,
+                if units.radians {
+                    c[2].to_radians()
+                } else {
+                    c[2]
+                },
+            ];
+            let r = if units.mm_per_unit == 1.0 && !units.radians {
+                round3
+            } else {
+                |v: f64| (v * 1e6).round() / 1e6
+            };
+            m.insert("correction".into(), Value::from(c.map(r).to_vec()));
         }
         m.insert("bumps".into(), self.bumps.into());
         Value::Object(m)
@@ -115,12 +256,14 @@ impl LogStop {
 }
 
 impl RunLog {
-    /// Writes the log as JSON Lines to any writer.
+    /// Writes the log as JSON Lines to any writer, poses in the header's units.
     pub fn write_to(&self, w: &mut dyn Write) -> std::io::Result<()> {
+        let units = PoseUnits::of(&self.header, Path::new(""), 1)
+            .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e.to_string()))?;
         serde_json::to_writer(&mut *w, &self.header)?;
         w.write_all(b"\n")?;
         for s in &self.stops {
-            serde_json::to_writer(&mut *w, &s.to_json())?;
+            serde_json::to_writer(&mut *w, &s.to_json_in(&units))?;
             w.write_all(b"\n")?;
         }
         Ok(())
@@ -163,6 +306,7 @@ impl RunLog {
         keep: bool,
     ) -> Result<(RunLog, Vec<u8>)> {
         let mut header: Option<LogHeader> = None;
+        let mut units = PoseUnits::default();
         let mut stops: Vec<LogStop> = Vec::new();
         let mut kept = Vec::new();
         let mut buf = Vec::new();
@@ -210,10 +354,11 @@ impl RunLog {
                             format!("expected {LOG_FORMAT:?}, got {:?}", h.format),
                         ));
                     }
+                    units = PoseUnits::of(&h, path, n)?;
                     header = Some(h);
                 }
                 Some(_) => {
-                    let s = parse_stop(&v, path, n)?;
+                    let s = parse_stop(&v, path, n, &units)?;
                     if stops.len() as u64 >= MAX_STOPS {
                         return Err(Error::parse(
                             path,
@@ -256,7 +401,7 @@ pub fn stop_bytes(s: &LogStop) -> u64 {
         + s.readings.len() * std::mem::size_of::<[u16; N_SENSORS]>()) as u64
 }
 
-fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
+fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<LogStop> {
     let bad = |field: &str, msg: String| Error::parse(path, n, field, msg);
     let obj = v
         .as_object()
@@ -269,14 +414,21 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
         .as_u64()
         .ok_or_else(|| bad("stop", "must be a non-negative integer".into()))?
         as usize;
-    let pose = |field: &str, v: &Value| -> Result<Pose> {
+    // The largest magnitudes in the file's units.
+    let max_len = MAX_COORD_MM / units.mm_per_unit;
+    let max_angle = if units.radians {
+        MAX_ANGLE_DEG.to_radians()
+    } else {
+        MAX_ANGLE_DEG
+    };
+    let triple = |field: &str, v: &Value, shape: &str| -> Result<[f64; 3]> {
         let a = v
             .as_array()
             .filter(|a| a.len() == 3)
-            .ok_or_else(|| bad(field, "must be [x_mm, y_mm, theta_deg]".into()))?;
+            .ok_or_else(|| bad(field, format!("must be {shape}")))?;
         let mut p = [0.0; 3];
         for (k, x) in a.iter().enumerate() {
-            let max = if k == 2 { MAX_ANGLE_DEG } else { MAX_COORD_MM };
+            let max = if k == 2 { max_angle } else { max_len };
             p[k] = x
                 .as_f64()
                 .filter(|x| x.is_finite() && x.abs() <= max)
@@ -287,8 +439,15 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
                     )
                 })?;
         }
-        Ok(Pose::from_file(p))
+        Ok(p)
     };
+    let (lu, au) = (
+        if units.mm_per_unit == 1.0 { "mm" } else { "m" },
+        if units.radians { "rad" } else { "deg" },
+    );
+    let pose_shape = format!("[x_{lu}, y_{lu}, theta_{au}]");
+    let pose =
+        |field: &str, v: &Value| -> Result<Pose> { Ok(units.pose(triple(field, v, &pose_shape)?)) };
     let odom_pose = pose("odom_pose", get("odom_pose")?)?;
     let true_pose = match obj.get("true_pose") {
         None | Some(Value::Null) => None,
@@ -360,26 +519,11 @@ fn parse_stop(v: &Value, path: &Path, n: usize) -> Result<LogStop> {
     };
     let correction = match obj.get("correction") {
         None | Some(Value::Null) => None,
-        Some(c) => {
-            let a = c
-                .as_array()
-                .filter(|a| a.len() == 3)
-                .ok_or_else(|| bad("correction", "must be [dx_mm, dy_mm, dtheta_deg]".into()))?;
-            let mut out = [0.0; 3];
-            for (k, x) in a.iter().enumerate() {
-                let max = if k == 2 { MAX_ANGLE_DEG } else { MAX_COORD_MM };
-                out[k] = x
-                    .as_f64()
-                    .filter(|x| x.is_finite() && x.abs() <= max)
-                    .ok_or_else(|| {
-                        bad(
-                            "correction",
-                            format!("element {k} must be a finite number within ±{max:e}, got {x}"),
-                        )
-                    })?;
-            }
-            Some(out)
-        }
+        Some(c) => Some(units.correction(triple(
+            "correction",
+            c,
+            &format!("[dx_{lu}, dy_{lu}, dtheta_{au}]"),
+        )?)),
     };
     let bumps = match obj.get("bumps") {
         None | Some(Value::Null) => 0,

@@ -1,5 +1,5 @@
-//! Run logs in JSON Lines (DESIGN §9): a header line, then one line per stop.
+//! Run logs in JSON Lines (docs/FORMATS.md): a header line, then one line per stop.
 
 pub mod log;
 
-pub use log::{LogHeader, LogStop, RunLog};
+pub use log::{LogHeader, LogStop, PoseUnits, RunLog, METRE_LIKE_MM};
