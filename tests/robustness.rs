@@ -707,6 +707,10 @@ fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
             "5",
             "--size",
             "600000x2",
+            // The 2-row strip through the run's stops (a map with no stop on it is
+            // an error).
+            "--origin-mm",
+            "-100000,420",
             "--backend",
             "auto",
             "--out",
@@ -885,6 +889,10 @@ fn only_folders_gridfuse_wrote_are_replaced() {
                 "cpu",
                 "--size",
                 "200x200",
+                // Round the run's stops (near the start, 400, 400): a map with no
+                // stop on it is an error.
+                "--origin-mm",
+                "300,300",
                 "--out",
                 out,
             ],
