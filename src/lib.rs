@@ -12,17 +12,21 @@
 // shaders' loop shape so the two read side by side (STYLE.md).
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(feature = "cli")]
+#[doc(hidden)]
 pub mod cli;
 pub mod constants;
 pub mod error;
 pub mod eval;
 pub mod fusion;
+#[cfg(feature = "gpu")]
 pub mod gpu;
 pub mod ism;
 pub mod limits;
 pub mod odometry;
 pub mod output;
 pub mod pipeline;
+pub mod progress;
 pub mod robot;
 pub mod runlog;
 pub mod world;

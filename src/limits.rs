@@ -37,8 +37,6 @@
 use std::io::Read;
 use std::path::Path;
 
-use clap::Args as ClapArgs;
-
 use crate::{Error, Result};
 
 /// Memory a command may plan to use unless `--max-memory` says otherwise: 4 GiB.
@@ -81,11 +79,15 @@ pub const MAX_WEIGHT: f64 = 1e4;
 pub const MAX_REFLECTIVITY: f64 = 100.0;
 
 /// `--max-memory SIZE`: the memory budget of a command.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ClapArgs)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
 pub struct MemoryArg {
     /// Memory this command may plan to use (e.g. 512MiB, 8GiB, 2000000000); larger
     /// jobs are refused before they start.
-    #[arg(long, value_name = "SIZE", default_value = "4GiB", value_parser = parse_bytes)]
+    #[cfg_attr(
+        feature = "cli",
+        arg(long, value_name = "SIZE", default_value = "4GiB", value_parser = parse_bytes)
+    )]
     pub max_memory: u64,
 }
 

@@ -6,5 +6,7 @@ fn main() {
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
+    // Before any thread starts: see gridfuse::gpu::context::quiet_device_select.
+    gridfuse::gpu::context::quiet_device_select();
     std::process::exit(gridfuse::cli::main());
 }

@@ -262,6 +262,7 @@ pub fn run_suite(
         })
         .collect::<Result<_>>()?;
     let maps: Vec<Vec<MapEntry>> = match backend {
+        #[cfg(feature = "gpu")]
         Backend::Gpu(_) => worlds
             .iter()
             .zip(&sims)

@@ -4,6 +4,12 @@
 //! `WGPU_BACKEND` (e.g. `vulkan`) picks the backends, `WGPU_ADAPTER_NAME` a
 //! case-insensitive substring of the adapter's name (e.g. `llvmpipe` for Mesa's
 //! lavapipe), `WGPU_POWER_PREF` (`low`/`high`) the preference otherwise.
+//!
+//! Mesa's Vulkan device-select layer prints "XDG_RUNTIME_DIR is invalid or not set"
+//! (twice) when that variable does not name a folder, as in containers and cron jobs.
+//! Before the first instance is created, gridfuse sets `NODEVICE_SELECT=1` for its own
+//! process in exactly that case, unless the user set `NODEVICE_SELECT` (to anything):
+//! the layer only reorders the adapters, and gridfuse chooses its adapter itself.
 
 use crate::error::{Error, Result};
 
@@ -24,7 +30,27 @@ pub struct GpuContext {
 /// Environment variable naming the adapter (substring of its name, any case).
 pub const ADAPTER_NAME_ENV: &str = "WGPU_ADAPTER_NAME";
 
+/// Mesa's switch for its device-select layer.
+pub const NODEVICE_SELECT_ENV: &str = "NODEVICE_SELECT";
+
+/// Silences Mesa's device-select layer when it would only complain (see the module
+/// docs); runs once per process, before the first instance. The binary calls it first
+/// thing, before any thread starts.
+pub fn quiet_device_select() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let runtime_dir_ok = std::env::var_os("XDG_RUNTIME_DIR")
+            .is_some_and(|d| !d.is_empty() && std::path::Path::new(&d).is_dir());
+        if !runtime_dir_ok && std::env::var_os(NODEVICE_SELECT_ENV).is_none() {
+            // Changing the environment races with threads reading it; gridfuse's own
+            // threads do not, and the binary does this before starting any.
+            std::env::set_var(NODEVICE_SELECT_ENV, "1");
+        }
+    });
+}
+
 fn instance() -> wgpu::Instance {
+    quiet_device_select();
     wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
 }
 

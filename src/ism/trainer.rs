@@ -17,7 +17,7 @@
 //! - Deterministic: single-threaded, fixed order, all randomness from one seed
 //!   (`ChaCha8Rng`, stream 3 initial weights, 4 epoch order, 5 block draws).
 
-use indicatif::ProgressBar;
+use crate::progress::Progress;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -194,11 +194,11 @@ pub fn mse_of(net: &Network, set: &TrainingSet, indices: impl Iterator<Item = us
 }
 
 /// Trains a network on `set` online. `progress` (length = `max_samples`) is advanced
-/// every block and shows the last block MSE; pass [`ProgressBar::hidden`] for none.
+/// every block and shows the last block MSE; pass [`crate::progress::NoProgress`] for none.
 ///
 /// # Panics
 /// If the set has no samples or `cfg.block` is 0 (callers check both).
-pub fn train(set: &TrainingSet, cfg: &TrainConfig, progress: &ProgressBar) -> TrainOutcome {
+pub fn train(set: &TrainingSet, cfg: &TrainConfig, progress: &dyn Progress) -> TrainOutcome {
     assert!(!set.samples.is_empty(), "train: empty training set");
     assert!(cfg.block > 0, "train: block size D must be positive");
     let rng_for = |stream: u64| {
@@ -278,7 +278,7 @@ pub fn train_model(
     provenance: &Provenance,
     set_cfg: crate::ism::training_set::SetConfig,
     cfg: &TrainConfig,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> crate::Result<(crate::ism::Model, TrainOutcome)> {
     let set = crate::ism::training_set::TrainingSet::build(world, positions, set_cfg);
     let record = serde_json::json!({
@@ -297,7 +297,7 @@ pub fn train_set_model(
     set: &crate::ism::training_set::TrainingSet,
     record: serde_json::Value,
     cfg: &TrainConfig,
-    progress: &ProgressBar,
+    progress: &dyn Progress,
 ) -> crate::Result<(crate::ism::Model, TrainOutcome)> {
     use crate::ism::training_set::{TargetMode, VISIBLE_DEPTH_MM};
     let set_cfg = set.config;

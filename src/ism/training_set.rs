@@ -43,6 +43,7 @@ use crate::{Error, Result};
 pub const TRAINING_WORLD_PATH: &str = "fixtures/worlds/training.toml";
 /// Where the 78 training positions live in the repository.
 pub const TRAINING_POSITIONS_PATH: &str = "fixtures/training_positions.csv";
+#[cfg(feature = "world-files")]
 const TRAINING_WORLD_TOML: &str = include_str!("../../fixtures/worlds/training.toml");
 const TRAINING_POSITIONS_CSV: &str = include_str!("../../fixtures/training_positions.csv");
 
@@ -360,6 +361,7 @@ pub fn default_positions() -> Vec<TrainingPosition> {
 }
 
 /// The shipped training world (`fixtures/worlds/training.toml`, embedded).
+#[cfg(feature = "world-files")]
 pub fn default_world() -> World {
     World::parse(TRAINING_WORLD_TOML, Path::new(TRAINING_WORLD_PATH))
         .expect("the embedded fixtures/worlds/training.toml is valid")

@@ -3,6 +3,7 @@
 use std::str::FromStr;
 
 use crate::fusion::{cpu_mapper, FusionParams, GlobalMap, MapStop};
+#[cfg(feature = "gpu")]
 use crate::gpu::{GpuContext, GpuMapper};
 use crate::ism::SensorModel;
 use crate::Result;
@@ -10,8 +11,11 @@ use crate::Result;
 /// `--backend`: `gpu`, `cpu` or `auto` (the GPU when an adapter exists, else the CPU).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BackendChoice {
+    /// The GPU kernels; an error when no adapter can be had.
     Gpu,
+    /// The CPU reference.
     Cpu,
+    /// The GPU when an adapter exists, else the CPU with a notice.
     #[default]
     Auto,
 }
@@ -30,7 +34,10 @@ impl FromStr for BackendChoice {
 
 /// A ready backend. The GPU one holds its context, pipelines and buffers, built once.
 pub enum Backend {
+    /// The CPU reference ([`cpu_mapper::fuse_stops`]).
     Cpu,
+    /// The GPU kernels, with their context and buffers.
+    #[cfg(feature = "gpu")]
     Gpu(Box<GpuMapper>),
 }
 
@@ -38,6 +45,18 @@ impl Backend {
     /// Opens the chosen backend. `auto` falls back to the CPU with a one-line notice
     /// on standard error when no adapter can be had; `gpu` fails instead.
     pub fn open(choice: BackendChoice, verbose: bool) -> Result<Backend> {
+        #[cfg(not(feature = "gpu"))]
+        {
+            let _ = verbose;
+            match choice {
+                BackendChoice::Cpu => Ok(Backend::Cpu),
+                BackendChoice::Gpu => Err(crate::Error::NoAdapter(
+                    "this build of gridfuse has no GPU backend (cargo feature `gpu`)".into(),
+                )),
+                BackendChoice::Auto => Ok(Backend::Cpu),
+            }
+        }
+        #[cfg(feature = "gpu")]
         match choice {
             BackendChoice::Cpu => Ok(Backend::Cpu),
             BackendChoice::Gpu => Ok(Backend::Gpu(Box::new(GpuMapper::new(&GpuContext::new(
@@ -66,6 +85,9 @@ impl Backend {
         rows: usize,
     ) -> Result<Backend> {
         let backend = Backend::open(choice, verbose)?;
+        #[cfg(not(feature = "gpu"))]
+        let _ = (cols, rows);
+        #[cfg(feature = "gpu")]
         if let Backend::Gpu(m) = &backend {
             if let Err(why) = m.fits(cols, rows) {
                 if choice == BackendChoice::Gpu {
@@ -84,6 +106,7 @@ impl Backend {
     pub fn describe(&self) -> String {
         match self {
             Backend::Cpu => "cpu".into(),
+            #[cfg(feature = "gpu")]
             Backend::Gpu(m) => format!("gpu ({})", m.context().adapter_description()),
         }
     }
@@ -106,6 +129,7 @@ impl Backend {
                 cpu_mapper::fuse_stops(map, a, params, stops);
                 Ok(())
             }
+            #[cfg(feature = "gpu")]
             (Backend::Gpu(g), SensorModel::Learned(m)) => {
                 g.fuse(map, &m.network, params, stops).map(|_| ())
             }

@@ -20,16 +20,21 @@
 //! polystyrene = 2.4
 //! ```
 
+#[cfg(feature = "world-files")]
 use std::collections::BTreeMap;
 
+#[cfg(feature = "world-files")]
 use serde::{Deserialize, Deserializer};
+#[cfg(feature = "world-files")]
 use toml::Spanned;
 
 /// A list of exactly `N` numbers (`[x, y]`, `[x, y, heading]`): more or fewer is an
 /// error naming the count, not silently cut.
+#[cfg(feature = "world-files")]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Exact<const N: usize>(pub [f64; N]);
 
+#[cfg(feature = "world-files")]
 impl<'de, const N: usize> Deserialize<'de> for Exact<N> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let v = Vec::<f64>::deserialize(d)?;
@@ -47,6 +52,7 @@ pub const DEFAULT_WALL_THICKNESS_MM: f64 = 10.0;
 /// 706.5 where wood reads about 290 (DESIGN §3).
 pub const BUILTIN_MATERIALS: [(&str, f64); 2] = [("wood", 1.0), ("polystyrene", 1.7)];
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct WorldFile {
@@ -63,12 +69,14 @@ pub(crate) struct WorldFile {
     pub materials: BTreeMap<String, Spanned<f64>>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct StartSpec {
     pub pose: Exact<3>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct WallSpec {
@@ -78,6 +86,7 @@ pub(crate) struct WallSpec {
     pub material: Option<String>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RectSpec {
@@ -87,6 +96,7 @@ pub(crate) struct RectSpec {
     pub material: Option<String>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct CircleSpec {
@@ -95,9 +105,11 @@ pub(crate) struct CircleSpec {
     pub material: Option<String>,
 }
 
+#[cfg(feature = "world-files")]
 pub(crate) use crate::error::line_of;
 
 /// The field a TOML/serde error message talks about, if it names one.
+#[cfg(feature = "world-files")]
 pub(crate) fn field_of(message: &str, text: &str, span: Option<std::ops::Range<usize>>) -> String {
     for pat in ["unknown field `", "missing field `", "duplicate field `"] {
         if let Some(i) = message.find(pat) {

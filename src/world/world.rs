@@ -1,16 +1,24 @@
 //! A world: extent, start pose and obstacles, loaded from TOML and validated.
 
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use super::file::{field_of, line_of, WorldFile, BUILTIN_MATERIALS, DEFAULT_WALL_THICKNESS_MM};
+use super::file::BUILTIN_MATERIALS;
 use super::geometry::RayHit;
 use super::index::IndexCell;
-use super::shape::{Shape, ShapeKind};
-use crate::constants::ROBOT_RADIUS_MM;
-use crate::limits::{MAX_ANGLE_DEG, MAX_OBSTACLES, MAX_REFLECTIVITY, MAX_WORLD_MM};
+use super::shape::Shape;
 use crate::robot::Pose;
-use crate::{Error, Result};
+
+// What reading world files needs (cargo feature `world-files`).
+#[cfg(feature = "world-files")]
+use {
+    super::file::{field_of, line_of, WorldFile, DEFAULT_WALL_THICKNESS_MM},
+    super::shape::ShapeKind,
+    crate::constants::ROBOT_RADIUS_MM,
+    crate::limits::{MAX_ANGLE_DEG, MAX_OBSTACLES, MAX_REFLECTIVITY, MAX_WORLD_MM},
+    crate::{Error, Result},
+    std::collections::BTreeMap,
+    std::path::Path,
+};
 
 /// A validated world. Millimetres and radians.
 #[derive(Debug, Clone, PartialEq)]
@@ -32,6 +40,7 @@ pub struct World {
     index: IndexCell,
 }
 
+#[cfg(feature = "world-files")]
 impl World {
     /// Loads and validates a world file.
     pub fn load(path: &Path) -> Result<World> {
@@ -280,7 +289,9 @@ impl World {
         }
         Ok(world)
     }
+}
 
+impl World {
     /// Is the point inside an obstacle? (Points outside the map are not.)
     pub fn in_obstacle(&self, p: [f64; 2]) -> bool {
         match self
@@ -370,6 +381,7 @@ impl World {
     }
 }
 
+#[cfg(feature = "world-files")]
 fn check_angle(deg: f64) -> std::result::Result<(), String> {
     if deg.is_finite() && deg.abs() <= MAX_ANGLE_DEG {
         Ok(())
@@ -380,6 +392,7 @@ fn check_angle(deg: f64) -> std::result::Result<(), String> {
     }
 }
 
+#[cfg(feature = "world-files")]
 fn check_finite(v: &[f64]) -> std::result::Result<(), String> {
     if v.iter().all(|x| x.is_finite()) {
         Ok(())
@@ -411,6 +424,7 @@ impl World {
 }
 
 /// The worlds shipped in `fixtures/worlds/`, embedded in the binary.
+#[cfg(feature = "world-files")]
 pub const BUILTIN_WORLDS: [(&str, &str); 3] = [
     (
         "four_boxes",
@@ -426,6 +440,7 @@ pub const BUILTIN_WORLDS: [(&str, &str); 3] = [
     ),
 ];
 
+#[cfg(feature = "world-files")]
 impl World {
     /// A shipped world by name (`four_boxes`, `training`, `passage`).
     pub fn builtin(name: &str) -> Result<World> {
