@@ -8,19 +8,30 @@ pub enum Error {
     /// A malformed input file: names the file, the line (1-based) and the field.
     #[error("{}:{line}: {field}: {message}", path.display())]
     Parse {
+        /// The file.
         path: PathBuf,
+        /// The line, 1-based.
         line: usize,
+        /// The field (key) that is wrong, or `(line)` / `(document)`.
         field: String,
+        /// What was wrong.
         message: String,
     },
     /// A file that parsed but whose content is not valid (no line to point at).
     #[error("{}: {message}", path.display())]
-    Invalid { path: PathBuf, message: String },
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        message: String,
+    },
     /// An I/O failure on a named file.
     #[error("{}: {source}", path.display())]
     Io {
+        /// The file.
         path: PathBuf,
         #[source]
+        /// The underlying error.
         source: std::io::Error,
     },
     /// No GPU adapter could be found (or the one asked for is missing).
@@ -34,6 +45,7 @@ pub enum Error {
     Usage(String),
 }
 
+/// The crate's result type.
 pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {

@@ -109,6 +109,7 @@ impl Default for MemoryArg {
 /// How much memory a command may plan to use, bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MemoryBudget {
+    /// The budget, bytes.
     pub bytes: u64,
 }
 

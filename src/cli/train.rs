@@ -100,7 +100,7 @@ pub struct Args {
     /// The model file to write (JSON; atomically).
     #[arg(long)]
     pub out: PathBuf,
-    /// Stem of the curve files (STEM.csv, STEM.png) [default: beside --out, <out>_curve].
+    /// Stem of the curve files (STEM.csv, STEM.png) [default: beside --out, `OUT_curve`].
     #[arg(long)]
     pub curve: Option<PathBuf>,
 }

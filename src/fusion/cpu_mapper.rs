@@ -13,9 +13,13 @@ use crate::ism::sensor_model::LocalModel;
 /// One stop to fuse: pose (x mm, y mm, θ rad CCW from +x) and averaged readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MapStop {
+    /// Position x in the world frame, mm.
     pub x_mm: f32,
+    /// Position y in the world frame, mm.
     pub y_mm: f32,
+    /// Heading, radians CCW from +x.
     pub theta_rad: f32,
+    /// The 8 averaged readings, 0..1023, in the sensor order of `constants::SENSOR_POSITION_DEG`.
     pub sensors: [f32; N_SENSORS],
 }
 
@@ -31,6 +35,7 @@ pub enum PriorMode {
 /// Everything the per-cell update needs, resolved once per map.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FusionParams {
+    /// The fusion rule.
     pub rule: FusionRule,
     /// J(clamp(p0)) subtracted from each update (0 for `PriorMode::None`).
     pub j_prior: f32,

@@ -17,7 +17,10 @@ pub enum FusionRule {
     /// J(p) = p/(1−p) − (1−p)/p = 2 sinh(logit p) — our choice.
     PimOdds,
     /// J(p) = sign(ℓ)|ℓ|^k, ℓ = logit p, k > 0 — our choice (default k = 2).
-    PimPower { k: f32 },
+    PimPower {
+        /// The exponent k (> 0).
+        k: f32,
+    },
 }
 
 impl FusionRule {

@@ -67,6 +67,7 @@ pub struct FuseParams {
     pub clamp_hi: f32,
     /// pim-power's exponent k (1 for the other rules; unused there).
     pub k: f32,
+    /// Padding to the WGSL struct's size; always 0.
     pub _pad: [f32; 3],
 }
 
@@ -95,6 +96,7 @@ pub struct GpuStop {
     pub n_tiles: u32,
     /// Workgroups along x of this stop's dispatch (the rest go along y).
     pub groups_x: u32,
+    /// Padding to the WGSL struct's size; always 0.
     pub _pad: [u32; 2],
 }
 
@@ -115,6 +117,7 @@ pub struct EvalPoint {
     pub pos_mm: [f32; 2],
     /// Index of the stop in the stop buffer.
     pub stop: u32,
+    /// Padding to the WGSL struct's size; always 0.
     pub _pad: u32,
 }
 

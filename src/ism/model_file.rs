@@ -5,7 +5,7 @@
 //!  "w1": [[12 floats] × 10], "b1": [10 floats], "w2": [10 floats], "b2": 0.1,
 //!  "trained": {"seed": 1, "world": "...", "targets": "truth", "patterns": 2808, "mse": 0.03}}
 //! ```
-//! hidden_j = σ(Σ_k w1[j][k]·f_k + b1[j]), output = σ(Σ_j w2[j]·hidden_j + b2), with the
+//! `hidden_j = σ(Σ_k w1[j][k]·f_k + b1[j])`, `output = σ(Σ_j w2[j]·hidden_j + b2)`, with the
 //! features of [`crate::ism::features`].
 //!
 //! Numbers are written with the shortest decimal that reads back as the same f32, so

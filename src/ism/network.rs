@@ -9,13 +9,17 @@
 use crate::constants::{ISM_HIDDEN, ISM_INPUTS, N_SENSORS};
 use crate::ism::features;
 
-/// Weights of the 12-10-1 network: hidden_j = σ(Σ_k w1[j][k]·f_k + b1[j]),
-/// output = σ(Σ_j w2[j]·hidden_j + b2).
+/// Weights of the 12-10-1 network: `hidden_j = σ(Σ_k w1[j][k]·f_k + b1[j])`,
+/// `output = σ(Σ_j w2[j]·hidden_j + b2)`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
+    /// First-layer weights, `w1[hidden][input]`.
     pub w1: [[f32; ISM_INPUTS]; ISM_HIDDEN],
+    /// Hidden-unit biases.
     pub b1: [f32; ISM_HIDDEN],
+    /// Output weights, one per hidden unit.
     pub w2: [f32; ISM_HIDDEN],
+    /// Output bias.
     pub b2: f32,
 }
 
@@ -26,7 +30,7 @@ pub fn sigmoid(z: f32) -> f32 {
 }
 
 impl Network {
-    /// Sensor half of the first layer for one stop: pre_j = b1[j] + Σ_{k<8} w1[j][k]·f_k,
+    /// Sensor half of the first layer for one stop: `pre_j = b1[j] + Σ_{k<8} w1[j][k]·f_k`,
     /// summed in k order, with f_k = s_k / 1023.
     pub fn stop_pre(&self, sensors: &[f32; N_SENSORS]) -> [f32; ISM_HIDDEN] {
         let f = features::sensor_features(sensors);

@@ -108,11 +108,11 @@ pub struct TrainOutcome {
 /// The gradient of L = ½(O − T)² with respect to every weight.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gradient {
-    /// ∂L/∂w1[j][k].
+    /// ∂L/∂`w1[j][k]`.
     pub w1: [[f32; ISM_INPUTS]; ISM_HIDDEN],
-    /// ∂L/∂b1[j].
+    /// ∂L/∂`b1[j]`.
     pub b1: [f32; ISM_HIDDEN],
-    /// ∂L/∂w2[j].
+    /// ∂L/∂`w2[j]`.
     pub w2: [f32; ISM_HIDDEN],
     /// ∂L/∂b2.
     pub b2: f32,

@@ -5,7 +5,7 @@
 //!   [`Calibration`].
 //! - [`pose_estimate`]: the sample-model pose [`Odometry`] and its quality [`Travel`].
 //! - [`calibration`]: E_d, E_b and the `gridfuse-calib/1` file.
-//! - [`umbmark`]: the bidirectional square-path experiment.
+//! - [`mod@umbmark`]: the bidirectional square-path experiment.
 //! - [`recalibration`]: the periodic manual pose correction of §VI.
 //!
 //! The true motion the odometry tries to follow is [`crate::robot::wheels`].

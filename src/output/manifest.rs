@@ -46,7 +46,9 @@ pub struct ManifestEntry {
 /// The files of an output folder.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Manifest {
+    /// The manifest format string.
     pub format: String,
+    /// Every file written, with its size and hash.
     pub files: Vec<ManifestEntry>,
 }
 

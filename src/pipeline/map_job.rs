@@ -29,13 +29,17 @@ pub struct MapOptions {
     pub eps: f32,
     /// Optional belief clamp (probabilities).
     pub clamp_belief: Option<(f32, f32)>,
+    /// Stops with a saturated reading.
     pub saturation: SaturationPolicy,
+    /// Which pose each stop is fused at.
     pub poses: PoseSource,
     /// Stops that repeat an already fused one (see [`RepeatRule`]).
     pub repeats: RepeatPolicy,
     /// Cell edge, mm.
     pub cell_mm: f32,
+    /// Map columns (along x).
     pub cols: usize,
+    /// Map rows (along y).
     pub rows: usize,
     /// World position of the map's lower-left corner, mm.
     pub origin_mm: [f32; 2],
@@ -79,11 +83,15 @@ pub fn mean_pose_error(log: &RunLog) -> Option<(f64, f64)> {
 pub struct MapResult {
     /// Folder-friendly name: `bayes`, `pim-tan`, …, `bayes-plain-prior`.
     pub label: String,
+    /// The fusion rule.
     pub rule: FusionRule,
+    /// The prior mode.
     pub prior: PriorMode,
+    /// The map of J-sums.
     pub map: GlobalMap,
     /// p = J⁻¹(S), row-major, row 0 = lowest y.
     pub probabilities: Vec<f32>,
+    /// Quality against the world's ground truth, when there is a world.
     pub metrics: Option<MapMetrics>,
 }
 
@@ -91,6 +99,7 @@ pub struct MapResult {
 pub struct MapJob<'a> {
     /// The inverse sensor model.
     pub model: &'a SensorModel,
+    /// Rules, cells, extent and stop policies.
     pub options: MapOptions,
     /// The world, for metrics (optional for real robots' logs).
     pub world: Option<&'a World>,
@@ -164,10 +173,15 @@ impl MapJob<'_> {
 
 /// Everything `write_outputs` records beside the maps.
 pub struct RunInfo<'a> {
+    /// The run.
     pub log: &'a RunLog,
+    /// The stops that were fused, and what was skipped.
     pub selected: &'a SelectedStops,
+    /// Where the maps were made, for `metrics.json`.
     pub backend: String,
+    /// The options the maps were made with.
     pub options: &'a MapOptions,
+    /// Where the sensor model came from.
     pub model_source: String,
     /// The log file the run was read from: copied byte for byte into the output (a real
     /// robot's extra fields survive). `None` (a simulated run): the log is written.

@@ -1,4 +1,4 @@
-//! Braitenberg obstacle avoidance with seeded wandering (paper §VI, [14]; DESIGN §5).
+//! Braitenberg obstacle avoidance with seeded wandering (paper §VI, ref. 14; DESIGN §5).
 //!
 //! Wheel speeds come from Webots' khepera controller matrix applied to (1 − s/512), so
 //! an obstacle on one side speeds up the wheel on that side and slows the other. To
@@ -67,6 +67,7 @@ impl Default for ExploreParams {
 /// The explorer's state between steps.
 #[derive(Debug, Clone, Default)]
 pub struct Explorer {
+    /// The coefficients and wandering parameters.
     pub params: ExploreParams,
     wander: f64,
     wander_left: u32,
@@ -74,6 +75,7 @@ pub struct Explorer {
 }
 
 impl Explorer {
+    /// A fresh explorer.
     pub fn new(params: ExploreParams) -> Self {
         Explorer {
             params,

@@ -44,10 +44,15 @@ pub fn wall_rig(i: usize, distance_mm: f64, reflectivity: f64, turn_rad: f64) ->
 /// Statistics of `samples` readings of sensor `i` at one rig distance.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReadingStats {
+    /// Distance from the sensor to the wall, mm.
     pub distance_mm: f64,
+    /// Mean reading, counts.
     pub mean: f64,
+    /// Smallest reading.
     pub min: u16,
+    /// Largest reading.
     pub max: u16,
+    /// Standard deviation, counts.
     pub std: f64,
 }
 

@@ -104,6 +104,7 @@ impl IrNoise {
 /// The 8-sensor IR model.
 #[derive(Debug, Clone)]
 pub struct IrModel {
+    /// The noise model (σ, spikes).
     pub noise: IrNoise,
     /// Per-sensor mean response at the Table I distances (unclamped), counts.
     curves: [[f64; 13]; N_SENSORS],

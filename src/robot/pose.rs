@@ -14,6 +14,7 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// A pose at (x, y) mm with heading `theta` radians CCW from +x.
     pub fn new(x: f64, y: f64, theta: f64) -> Self {
         Pose { x, y, theta }
     }

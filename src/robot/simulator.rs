@@ -83,6 +83,7 @@ impl SimConfig {
 /// What a run did, besides its log.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SimSummary {
+    /// Stops made.
     pub stops: usize,
     /// Steps cut short because the body would have entered an obstacle.
     pub bumps: usize,

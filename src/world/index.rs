@@ -2,7 +2,7 @@
 //! look only at the obstacles near them instead of scanning all of them.
 //!
 //! Each grid cell lists (in increasing index order) the obstacles that come within
-//! [`ObstacleIndex::margin`] of its square. The answers are those of a linear scan
+//! `ObstacleIndex::margin` of its square. The answers are those of a linear scan
 //! over [`crate::world::World::shapes`], bit for bit: every candidate is tested with
 //! the same per-shape function, a ray keeps the hit with the lowest distance and, on
 //! a tie, the lowest shape index; the margin (far above floating-point error) makes

@@ -5,7 +5,9 @@ use super::world::World;
 /// Occupancy of each cell centre: 1 inside an obstacle, 0 free; row-major, row 0 = lowest y.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TruthRaster {
+    /// Columns (along x).
     pub cols: usize,
+    /// Rows (along y).
     pub rows: usize,
     /// Cell edge, mm.
     pub cell_mm: f64,

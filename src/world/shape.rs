@@ -6,21 +6,30 @@ pub enum ShapeKind {
     /// A box centred at `center` with half-extents `half` (mm) along its own axes,
     /// turned by `angle` radians CCW. Walls are boxes around their segment.
     Box {
+        /// Centre, mm.
         center: [f64; 2],
+        /// Half-extents along the box's own axes, mm.
         half: [f64; 2],
+        /// Rotation, radians CCW.
         angle: f64,
     },
     /// A disc.
-    Circle { center: [f64; 2], radius: f64 },
+    Circle {
+        /// Centre, mm.
+        center: [f64; 2],
+        /// Radius, mm.
+        radius: f64,
+    },
 }
 
 /// One obstacle with its surface reflectivity (relative to wood = 1.0).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Shape {
+    /// The geometry.
     pub kind: ShapeKind,
     /// Reflectivity relative to light-grey wood (Table I) = 1.0.
     pub reflectivity: f64,
-    /// Where it came from, for messages ("wall[0]", "rect[2]", "circle[1]").
+    /// Where it came from, for messages (`wall[0]`, `rect[2]`, `circle[1]`).
     pub label: String,
 }
 
