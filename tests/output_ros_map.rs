@@ -96,8 +96,15 @@ fn pgm_header_is_p5_255() {
     let (p, c, r) = sample();
     write_ros_map(&yaml, &p, c, r, 1.0, [0.0, 0.0]).unwrap();
     let bytes = fs::read(tmp.path().join("office.pgm")).unwrap();
-    assert!(bytes.starts_with(b"P5\n4 3\n255\n"));
-    assert_eq!(bytes.len(), b"P5\n4 3\n255\n".len() + 12);
+    // The image crate's PGM encoder puts maxval on the size line (it used to be a line
+    // of its own): both are the same netpbm header, read alike by map_server and nav2.
+    assert!(bytes.starts_with(b"P5\n4 3 255\n"));
+    assert_eq!(bytes.len(), b"P5\n4 3 255\n".len() + 12);
+    // A plain (P2) PGM with a comment and maxval 15 reads, scaled to 0..255.
+    let plain = tmp.path().join("plain.pgm");
+    fs::write(&plain, "P2\n# made by hand\n3 1\n15\n0 5 15\n").unwrap();
+    let img = gridfuse::output::ros_map::read_pgm(&plain).unwrap();
+    assert_eq!((img.width, img.height, img.pixels), (3, 1, vec![0, 85, 255]));
     assert!(fs::read_to_string(&yaml)
         .unwrap()
         .starts_with("image: office.pgm\n"));

@@ -15,6 +15,9 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
+use image::codecs::pnm::{PnmDecoder, PnmEncoder, PnmSubtype, SampleEncoding};
+use image::{ExtendedColorType, ImageDecoder, ImageEncoder};
+
 use crate::error::{Error, Result};
 use crate::output::atomic;
 use crate::output::grey::GreyImage;
@@ -177,85 +180,46 @@ pub fn write_ros_map(
     atomic::write_bytes(yaml_path, yaml.as_bytes())
 }
 
-/// Writes `img` as binary PGM (P5, maxval 255), atomically; row 0 is the top.
+/// Writes `img` as binary PGM (P5, maxval 255; the `image` crate's encoder, whose
+/// header is `P5\nWIDTH HEIGHT 255\n`), atomically; row 0 is the top.
 pub fn write_pgm(path: impl AsRef<Path>, img: &GreyImage) -> Result<()> {
     let path = path.as_ref();
     if img.pixels.len() != img.width * img.height {
         return Err(Error::invalid(path, "image buffer does not match its size"));
     }
-    atomic::write_file(path, |w| {
-        write!(w, "P5\n{} {}\n255\n", img.width, img.height)?;
-        w.write_all(&img.pixels)
+    let (w, h) = (
+        u32::try_from(img.width).map_err(|_| Error::invalid(path, "image too wide"))?,
+        u32::try_from(img.height).map_err(|_| Error::invalid(path, "image too tall"))?,
+    );
+    atomic::write_file(path, |out| {
+        PnmEncoder::new(out)
+            .with_subtype(PnmSubtype::Graymap(SampleEncoding::Binary))
+            .write_image(&img.pixels, w, h, ExtendedColorType::L8)
+            .map_err(std::io::Error::other)
     })
 }
 
-/// Reads a binary PGM (P5, maxval ≤ 255; comments allowed in the header).
+/// Reads a PGM (binary P5 or plain P2, comments allowed; the `image` crate's decoder)
+/// as 8 bits: samples are scaled from 0..maxval to 0..255 (a 16-bit one is reduced).
 pub fn read_pgm(path: impl AsRef<Path>) -> Result<GreyImage> {
     let path = path.as_ref();
     let bytes = fs::read(path).map_err(|e| Error::io(path, e))?;
-    let bad = |field: &str, msg: &str| Error::parse(path, 1, field, msg);
-    let mut pos = 0usize;
-    let mut token = |field: &str| -> Result<String> {
-        loop {
-            while pos < bytes.len() && bytes[pos].is_ascii_whitespace() {
-                pos += 1;
-            }
-            if pos < bytes.len() && bytes[pos] == b'#' {
-                while pos < bytes.len() && bytes[pos] != b'\n' {
-                    pos += 1;
-                }
-                continue;
-            }
-            break;
-        }
-        let start = pos;
-        while pos < bytes.len() && !bytes[pos].is_ascii_whitespace() {
-            pos += 1;
-        }
-        if start == pos {
-            return Err(bad(field, "header ends early"));
-        }
-        Ok(String::from_utf8_lossy(&bytes[start..pos]).into_owned())
-    };
-    if token("magic")? != "P5" {
-        return Err(bad("magic", "not a binary PGM (expected P5)"));
-    }
-    let num = |s: String, field: &str| -> Result<usize> {
-        s.parse::<usize>()
-            .map_err(|_| bad(field, &format!("not a non-negative integer: {s:?}")))
-    };
-    let width = num(token("width")?, "width")?;
-    let height = num(token("height")?, "height")?;
-    let maxval = num(token("maxval")?, "maxval")?;
-    if maxval == 0 || maxval > 255 {
-        return Err(bad(
-            "maxval",
-            "only 8-bit PGM (maxval 1..=255) is supported",
-        ));
-    }
-    // Exactly one whitespace byte separates the header from the pixels.
-    let data_start = pos + 1;
-    let n = width
-        .checked_mul(height)
-        .ok_or_else(|| bad("width", "image too large"))?;
-    if bytes.len() < data_start + n {
-        return Err(Error::invalid(
+    let bad = |e: image::ImageError| Error::parse(path, 1, "(image)", e.to_string());
+    let decoder = PnmDecoder::new(std::io::Cursor::new(&bytes[..])).map_err(bad)?;
+    if !matches!(decoder.subtype(), PnmSubtype::Graymap(_)) {
+        return Err(Error::parse(
             path,
-            format!(
-                "pixel data too short: {} of {n} bytes",
-                bytes.len().saturating_sub(data_start)
-            ),
+            1,
+            "magic",
+            "not a greyscale PGM (expected P5 or P2)",
         ));
     }
-    let mut pixels = bytes[data_start..data_start + n].to_vec();
-    if maxval != 255 {
-        for p in &mut pixels {
-            *p = ((u32::from(*p) * 255 + maxval as u32 / 2) / maxval as u32).min(255) as u8;
-        }
-    }
+    let (width, height) = decoder.dimensions();
+    let img = image::DynamicImage::from_decoder(decoder).map_err(bad)?;
+    let pixels = img.into_luma8().into_raw();
     Ok(GreyImage {
-        width,
-        height,
+        width: width as usize,
+        height: height as usize,
         pixels,
     })
 }
