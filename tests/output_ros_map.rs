@@ -104,7 +104,10 @@ fn pgm_header_is_p5_255() {
     let plain = tmp.path().join("plain.pgm");
     fs::write(&plain, "P2\n# made by hand\n3 1\n15\n0 5 15\n").unwrap();
     let img = gridfuse::output::ros_map::read_pgm(&plain).unwrap();
-    assert_eq!((img.width, img.height, img.pixels), (3, 1, vec![0, 85, 255]));
+    assert_eq!(
+        (img.width, img.height, img.pixels),
+        (3, 1, vec![0, 85, 255])
+    );
     assert!(fs::read_to_string(&yaml)
         .unwrap()
         .starts_with("image: office.pgm\n"));

@@ -15,6 +15,7 @@ use serde_json::Value;
 use crate::limits;
 use crate::output::figure::{self, Panel, Table};
 use crate::output::grey::GreyImage;
+use crate::output::markdown::{Align, MarkdownTable};
 use crate::output::png;
 use crate::{Error, Result};
 
@@ -244,27 +245,24 @@ pub fn metrics_table(entries: &[MapEntry]) -> (Vec<String>, Vec<Vec<String>>) {
     (keys, cells)
 }
 
-/// A Markdown table: one row per metric, one column per map.
+/// A Markdown table: one row per metric, one column per map (right-aligned).
 pub fn markdown_table(names: &[String], keys: &[String], cells: &[Vec<String>]) -> String {
-    let esc = |s: &str| s.replace('|', "\\|");
-    let mut out = String::from("| metric |");
-    for n in names {
-        out.push_str(&format!(" {} |", esc(n)));
-    }
-    out.push_str("\n|---|");
-    for _ in names {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut header = vec!["metric".to_string()];
+    header.extend(names.iter().cloned());
+    let mut t = MarkdownTable::new(header);
+    t.align = std::iter::once(Align::Default)
+        .chain(names.iter().map(|_| Align::Right))
+        .collect();
     for (r, k) in keys.iter().enumerate() {
-        out.push_str(&format!("| {} |", esc(k)));
-        for col in cells {
-            let v = col.get(r).map_or("-", String::as_str);
-            out.push_str(&format!(" {} |", esc(v)));
-        }
-        out.push('\n');
+        let mut row = vec![k.clone()];
+        row.extend(
+            cells
+                .iter()
+                .map(|col| col.get(r).cloned().unwrap_or_else(|| "-".into())),
+        );
+        t.rows.push(row);
     }
-    out
+    t.render()
 }
 
 /// A JSON value as shown in the table: integers as is, other numbers to 4 decimals

@@ -63,7 +63,9 @@ mod tests {
 
     #[test]
     fn printable_glyphs_have_ink_and_are_distinct() {
-        let glyphs: Vec<_> = (33u8..=126).map(|c| (c as char, glyph(c as char))).collect();
+        let glyphs: Vec<_> = (33u8..=126)
+            .map(|c| (c as char, glyph(c as char)))
+            .collect();
         for (i, (c, g)) in glyphs.iter().enumerate() {
             assert!(g.iter().any(|&r| r != 0), "{c:?} is blank");
             for (d, h) in &glyphs[i + 1..] {

@@ -1,5 +1,5 @@
 //! Writing results: atomic files and folders, PNG, ROS map_server PGM/YAML, NumPy .npy,
-//! and side-by-side figures with a built-in bitmap font.
+//! side-by-side figures (text in the font8x8 font) and Markdown tables.
 //!
 //! Conventions (DESIGN §8): maps are row-major with row 0 = lowest y; images (PNG, PGM)
 //! have row 0 at the top, so writers flip rows; `.npy` keeps the map's order.
@@ -9,6 +9,7 @@ pub mod figure;
 pub mod font;
 pub mod grey;
 pub mod manifest;
+pub mod markdown;
 pub mod npy;
 pub mod png;
 pub mod ros_map;

@@ -8,6 +8,7 @@ use crate::fusion::cpu_mapper::observed_mask;
 use crate::fusion::metrics::{map_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
+use crate::output::markdown::MarkdownTable;
 use crate::output::{
     figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table,
 };
@@ -283,24 +284,18 @@ pub fn metrics_table(results: &[MapResult]) -> Table {
     }
 }
 
-/// Markdown table of the results' metrics.
+/// Markdown table of the results' metrics: one row per map.
 pub fn metrics_markdown(results: &[MapResult]) -> String {
     let t = metrics_table(results);
-    let mut s = String::from("| map |");
-    for l in &t.row_labels {
-        s.push_str(&format!(" {l} |"));
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---|".repeat(t.row_labels.len()));
-    s.push('\n');
+    let mut header = vec!["map".to_string()];
+    header.extend(t.row_labels.iter().cloned());
+    let mut md = MarkdownTable::new(header);
     for (r, cells) in results.iter().zip(&t.cells) {
-        s.push_str(&format!("| {} |", r.label));
-        for c in cells {
-            s.push_str(&format!(" {c} |"));
-        }
-        s.push('\n');
+        let mut row = vec![r.label.clone()];
+        row.extend(cells.iter().cloned());
+        md.rows.push(row);
     }
-    s
+    md.render()
 }
 
 /// Writes the output folder atomically: with one variant its files sit in `out`;
