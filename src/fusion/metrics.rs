@@ -142,6 +142,11 @@ pub fn reachable_free(
 /// Squared Euclidean distance (in cells²) from every cell's centre to the nearest
 /// `true` cell's centre (∞ if there is none): Felzenszwalb–Huttenlocher's exact
 /// distance transform, separable, O(cols·rows).
+///
+/// Hand-written on purpose: `imageproc`'s `euclidean_squared_distance_transform` is the
+/// same algorithm, but it takes and returns `image` buffers (a copy of the map each
+/// way) and brings `nalgebra` and some 25 crates for these 60 lines; here "no site at
+/// all" is ∞, which the metrics rely on.
 pub fn squared_distance_to(sites: &[bool], cols: usize, rows: usize) -> Vec<f64> {
     assert_eq!(
         sites.len(),

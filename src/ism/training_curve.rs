@@ -232,7 +232,9 @@ fn si(x: f64) -> String {
     }
 }
 
-/// A one-pixel line (Bresenham), clipped.
+/// A one-pixel line (Bresenham), clipped. Hand-written on purpose: `imageproc`'s
+/// `draw_line_segment_mut` does the same for `image` buffers only, and brings
+/// `nalgebra` and some 25 crates for these 20 lines.
 pub(crate) fn line(img: &mut GreyImage, x0: i64, y0: i64, x1: i64, y1: i64, v: u8) {
     let (dx, dy) = ((x1 - x0).abs(), -(y1 - y0).abs());
     let (sx, sy) = (if x0 < x1 { 1 } else { -1 }, if y0 < y1 { 1 } else { -1 });
