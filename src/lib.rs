@@ -76,3 +76,5 @@ pub mod runlog;
 pub mod world;
 
 pub use error::{Error, Result};
+/// The vector types of the public API ([`glam::Vec2`]: cell centres, robot-frame points).
+pub use glam;

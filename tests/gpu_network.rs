@@ -39,8 +39,8 @@ fn network_kernel_matches_cpu() {
         assert_eq!(got.len(), points.len());
         for (&(si, [x, y]), &g) in points.iter().zip(&got) {
             let s = &stops[si];
-            let (sin_t, cos_t) = s.theta_rad.sin_cos();
-            let (lx, ly) = to_robot_frame(x - s.x_mm, y - s.y_mm, cos_t, sin_t);
+            let d = gridfuse::glam::Vec2::new(x - s.x_mm, y - s.y_mm);
+            let (lx, ly) = to_robot_frame(d, s.cos_sin()).into();
             let want = net.eval_cell(&net.stop_pre(&s.sensors), lx, ly, r);
             let d = (g - want).abs();
             assert!(

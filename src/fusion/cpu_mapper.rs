@@ -5,6 +5,8 @@
 //! evaluated there — exact at any resolution, no resampling. Parts of a disc
 //! outside the map are clipped.
 
+use glam::Vec2;
+
 use crate::constants::N_SENSORS;
 use crate::fusion::global_map::GlobalMap;
 use crate::fusion::rule::FusionRule;
@@ -21,6 +23,21 @@ pub struct MapStop {
     pub theta_rad: f32,
     /// The 8 averaged readings, 0..1023, in the sensor order of `constants::SENSOR_POSITION_DEG`.
     pub sensors: [f32; N_SENSORS],
+}
+
+impl MapStop {
+    /// The position (x, y), mm.
+    #[inline]
+    pub fn position(&self) -> Vec2 {
+        Vec2::new(self.x_mm, self.y_mm)
+    }
+
+    /// (cos θ, sin θ), as the shaders take the heading.
+    #[inline]
+    pub fn cos_sin(&self) -> Vec2 {
+        let (s, c) = self.theta_rad.sin_cos();
+        Vec2::new(c, s)
+    }
 }
 
 /// Which prior each update subtracts (DESIGN §7).
@@ -82,11 +99,13 @@ impl FusionParams {
     }
 }
 
-/// Robot-frame offset of a world point from a stop, in the shader's f32 order:
-/// d = centre − position; local = (c·dx + s·dy, −s·dx + c·dy).
+/// Robot-frame offset of a world point from a stop, as `shaders/ism.wgsl`'s
+/// `to_robot_frame` computes it (same f32 operations in the same order): `d` = point −
+/// position (mm), `cs` = (cos θ, sin θ); local = (c·dx + s·dy, −s·dx + c·dy), i.e. `d`
+/// turned by −θ.
 #[inline]
-pub fn to_robot_frame(dx: f32, dy: f32, cos_t: f32, sin_t: f32) -> (f32, f32) {
-    (cos_t * dx + sin_t * dy, -sin_t * dx + cos_t * dy)
+pub fn to_robot_frame(d: Vec2, cs: Vec2) -> Vec2 {
+    Vec2::new(cs.x * d.x + cs.y * d.y, -cs.y * d.x + cs.x * d.y)
 }
 
 /// Calls `f(index, dx, dy)` for every cell of `map` whose centre lies within `r` mm of
@@ -107,11 +126,9 @@ pub fn for_each_disc_cell(
     };
     for row in r0..=r1 {
         for col in c0..=c1 {
-            let c = map.cell_center(col, row);
-            let dx = c[0] - stop.x_mm;
-            let dy = c[1] - stop.y_mm;
-            if dx * dx + dy * dy <= r * r {
-                f(row * map.cols + col, dx, dy);
+            let d = map.cell_center(col, row) - stop.position();
+            if d.x * d.x + d.y * d.y <= r * r {
+                f(row * map.cols + col, d.x, d.y);
             }
         }
     }
@@ -127,11 +144,11 @@ pub fn fuse_stop<M: LocalModel + ?Sized>(
 ) {
     let pre = net.prepare(&stop.sensors);
     let r = params.radius_mm;
-    let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+    let cs = stop.cos_sin();
     let mut sum = std::mem::take(&mut map.sum);
     for_each_disc_cell(map, stop, r, |i, dx, dy| {
-        let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
-        let p = net.eval(&pre, lx, ly, r);
+        let l = to_robot_frame(Vec2::new(dx, dy), cs);
+        let p = net.eval(&pre, l.x, l.y, r);
         sum[i] = params.update(sum[i], p);
     });
     map.sum = sum;
@@ -187,10 +204,10 @@ pub fn fuse_stops_multi<M: LocalModel + ?Sized>(
         .collect();
     for stop in stops {
         let pre = net.prepare(&stop.sensors);
-        let (sin_t, cos_t) = stop.theta_rad.sin_cos();
+        let cs = stop.cos_sin();
         for_each_disc_cell(first, stop, r, |i, dx, dy| {
-            let (lx, ly) = to_robot_frame(dx, dy, cos_t, sin_t);
-            let p = net.eval(&pre, lx, ly, r);
+            let l = to_robot_frame(Vec2::new(dx, dy), cs);
+            let p = net.eval(&pre, l.x, l.y, r);
             for (sum, params) in sums.iter_mut().zip(params) {
                 sum[i] = params.update(sum[i], p);
             }

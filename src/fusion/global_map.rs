@@ -1,5 +1,7 @@
 //! The global map: a grid of J-sums (DESIGN §7).
 
+use glam::Vec2;
+
 use crate::fusion::rule::FusionRule;
 
 /// A grid of J-sums S = Σ (J(p_i) − J(p0)); every cell starts at S = 0 (p = ½, "unknown").
@@ -32,13 +34,11 @@ impl GlobalMap {
         }
     }
 
-    /// World coordinates (mm) of the centre of cell (col, row), in the shader's f32 order.
+    /// World coordinates (mm) of the centre of cell (col, row), in the shader's f32
+    /// order: origin + (index + ½)·cell, per axis.
     #[inline]
-    pub fn cell_center(&self, col: usize, row: usize) -> [f32; 2] {
-        [
-            self.origin_mm[0] + (col as f32 + 0.5) * self.cell_mm,
-            self.origin_mm[1] + (row as f32 + 0.5) * self.cell_mm,
-        ]
+    pub fn cell_center(&self, col: usize, row: usize) -> Vec2 {
+        Vec2::from(self.origin_mm) + (Vec2::new(col as f32, row as f32) + 0.5) * self.cell_mm
     }
 
     /// Probabilities p = J⁻¹(S), row-major, row 0 = lowest y.
