@@ -11,7 +11,7 @@
 use std::path::Path;
 
 use clap::Parser;
-use gridfuse::cli::Cli;
+
 use gridfuse::fusion::cpu_mapper::fuse_stops;
 use gridfuse::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use gridfuse::ism::Model;
@@ -601,7 +601,7 @@ fn fuzz_command_line() {
     runner()
         .run(&argv(), |args| {
             let full = std::iter::once("gridfuse".to_string()).chain(args);
-            let r = Cli::try_parse_from(full);
+            let r = gridfuse::cli::parse_from(full);
             TALLY.count(r.is_ok());
             if let Ok(cli) = r {
                 // Resolving the mapping options must not panic either.

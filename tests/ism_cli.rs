@@ -58,7 +58,7 @@ fn ism_eval_and_local_maps_run_with_the_default_model() {
         "ism-eval",
         "--world",
         "fixtures/worlds/four_boxes.toml",
-        "--positions",
+        "--count",
         "20",
         "--points",
         "50",

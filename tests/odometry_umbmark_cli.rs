@@ -1,4 +1,4 @@
-//! `gridfuse umbmark`: prints the recovery, ends with one JSON line under `--json`,
+//! `gridfuse umbmark`: prints the recovery (one JSON object instead under `--json`),
 //! writes a loadable calibration file, rejects bad values.
 
 use std::process::Command;
@@ -24,9 +24,14 @@ fn json_last_line_and_calibration_file() {
     let o = gridfuse(&args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let stdout = String::from_utf8(o.stdout).unwrap();
-    assert!(stdout.contains("E_max,syst"), "{stdout}");
-    let last = stdout.lines().last().unwrap();
-    let j: serde_json::Value = serde_json::from_str(last).unwrap();
+    // --json prints JSON instead of the text: the whole output is one object.
+    let j: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let last = stdout.trim();
+    let text = gridfuse(&args[..args.len() - 3]);
+    assert!(
+        String::from_utf8_lossy(&text.stdout).contains("E_max,syst"),
+        "the text without --json"
+    );
     for key in [
         "ed_true",
         "eb_true",

@@ -28,6 +28,7 @@ use crate::{Error, Result};
 
 /// Benchmark the GPU mapper against the CPU reference on the paper's workload.
 #[derive(Debug, ClapArgs)]
+#[command(after_help = crate::cli::common::ENV_HELP)]
 pub struct Args {
     /// Stops (local maps) to fuse.
     #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
@@ -53,12 +54,14 @@ pub struct Args {
     /// Use a seeded random network with N(0, 2²) weights instead of a model.
     #[arg(long)]
     pub random_network: bool,
-    /// Print one JSON object as the last line.
+    /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Name the adapter on stderr as it opens.
-    #[arg(long)]
+    #[arg(long, short)]
     pub verbose: bool,
+    #[command(flatten)]
+    pub quiet: crate::cli::common::QuietArg,
     /// Fail when no GPU adapter exists (default: benchmark the CPU path alone, GPU fields null).
     #[arg(long)]
     pub require_gpu: bool,
@@ -131,6 +134,7 @@ pub fn random_stops(seed: u64, n: usize, w_mm: f32, h_mm: f32) -> Vec<MapStop> {
 fn best_of(
     runs: usize,
     start: &GlobalMap,
+    bar: &indicatif::ProgressBar,
     mut f: impl FnMut(&mut GlobalMap) -> Result<()>,
 ) -> Result<(f64, GlobalMap)> {
     let mut best = f64::INFINITY;
@@ -140,6 +144,7 @@ fn best_of(
         let t = Instant::now();
         f(&mut map)?;
         best = best.min(t.elapsed().as_secs_f64());
+        bar.inc(1);
     }
     Ok((best, map))
 }
@@ -219,9 +224,12 @@ pub fn run(a: Args) -> Result<()> {
             n
         })
         .sum::<u64>() as f64;
+    // Warm-up and timed runs of both paths.
+    let bar = crate::cli::common::progress_bar(2 * (a.runs as u64 + 1), a.quiet.quiet, "bench");
     let warm = &stops[..stops.len().min(50)];
     fuse_stops(&mut start.clone(), &net, &params, warm);
-    let (cpu_s, cpu_map) = best_of(a.runs, &start, |m| {
+    bar.inc(1);
+    let (cpu_s, cpu_map) = best_of(a.runs, &start, &bar, |m| {
         fuse_stops(m, &net, &params, &stops);
         Ok(())
     })?;
@@ -241,7 +249,8 @@ pub fn run(a: Args) -> Result<()> {
                 Ok(()) => {
                     // Warm-up: the driver compiles the kernel, the buffers grow to size.
                     let stats = gpu.fuse(&mut start.clone(), &net, &params, &stops)?;
-                    let (gpu_s, gpu_map) = best_of(a.runs, &start, |m| {
+                    bar.inc(1);
+                    let (gpu_s, gpu_map) = best_of(a.runs, &start, &bar, |m| {
                         gpu.fuse(m, &net, &params, &stops).map(|_| ())
                     })?;
                     let (pg, pc) = (gpu_map.probabilities(rule), cpu_map.probabilities(rule));
@@ -261,16 +270,26 @@ pub fn run(a: Args) -> Result<()> {
         }
     };
 
-    println!(
+    bar.finish_and_clear();
+    // The table, unless --json prints JSON instead.
+    macro_rules! say {
+        ($($t:tt)*) => {
+            if !a.json {
+                println!($($t)*);
+            }
+        };
+    }
+    say!(
         "gridfuse bench: {} stops, R = {radius_mm} mm, {cols}×{rows} cells of {} mm, rule {rule}",
-        a.stops, a.cell_mm
+        a.stops,
+        a.cell_mm
     );
-    println!("network:   {network}");
-    println!(
+    say!("network:   {network}");
+    say!(
         "adapter:   {}",
         gpu.as_ref().map_or("none (CPU only)", |g| g.0.as_str())
     );
-    println!(
+    say!(
         "workload:  {:.0} cell updates ({:.1} per stop), best of {} runs",
         updates,
         updates / a.stops.max(1) as f64,
@@ -286,8 +305,8 @@ pub fn run(a: Args) -> Result<()> {
         "cell_updates": updates as u64,
         "stops": a.stops,
         "size": [cols, rows],
-        "cell_mm": a.cell_mm,
-        "radius_mm": radius_mm,
+        "cell_mm": crate::pipeline::map_job::json_f32(a.cell_mm),
+        "radius_mm": crate::pipeline::map_job::json_f32(radius_mm),
         "rule": rule.name(),
         "runs": a.runs.max(1),
         "seed": a.seed,
@@ -298,14 +317,14 @@ pub fn run(a: Args) -> Result<()> {
         let lane_use = updates / (stats.workgroups as f64 * lanes).max(1.0);
         let gpu_rate = updates / gpu_s;
         let ratio = gpu_rate / cpu_rate;
-        println!(
+        say!(
             "GPU:       {gpu_s:.3} s  {gpu_rate:.3e} cell updates/s ({} dispatches, {} workgroups, {:.0}% of lanes busy)",
             stats.dispatches,
             stats.workgroups,
             100.0 * lane_use
         );
-        println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
-        println!("ratio:     {ratio:.2}× (GPU / CPU); max |Δp| GPU vs CPU {max_dp:.2e}");
+        say!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
+        say!("ratio:     {ratio:.2}× (GPU / CPU); max |Δp| GPU vs CPU {max_dp:.2e}");
         j["gpu_cell_updates_per_s"] = gpu_rate.into();
         j["ratio"] = ratio.into();
         j["adapter"] = adapter.clone().into();
@@ -313,7 +332,7 @@ pub fn run(a: Args) -> Result<()> {
         j["lane_use"] = lane_use.into();
         j["max_abs_dp"] = (*max_dp as f64).into();
     } else {
-        println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
+        say!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
     }
     if a.json {
         println!("{j}");

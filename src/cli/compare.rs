@@ -2,7 +2,7 @@
 //! their metrics under them; the same table is printed as Markdown on stdout.
 //!
 //! Each DIR holds `map.png` and `metrics.json` (as `gridfuse map` and `gridfuse fuse`
-//! write them). `metrics.json` is read leniently: any JSON object; the fields present
+//! write them), or is a `--fusion all` folder: then its rules' subfolders are shown. `metrics.json` is read leniently: any JSON object; the fields present
 //! are shown (nested objects flattened as `outer.inner`), known metrics first.
 
 use std::collections::HashSet;
@@ -44,7 +44,8 @@ pub const PREFERRED_FIELDS: &[&str] = &[
 /// Draws maps side by side with a table of their metrics and prints it as Markdown.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Map folders, each with map.png and metrics.json (from `gridfuse map`/`fuse`).
+    /// Map folders, each with map.png and metrics.json (from `gridfuse map`/`fuse`), or a
+    /// `--fusion all` folder (its rules' subfolders).
     #[arg(required = true, num_args = 1..)]
     pub dirs: Vec<PathBuf>,
     /// The figure to write (PNG; written atomically).
@@ -77,16 +78,16 @@ pub fn run(a: Args) -> Result<()> {
     if let Some(s) = a.text_scale {
         limits::check_count("--text-scale", s as u64, limits::MAX_TEXT_SCALE as u64)?;
     }
-    let inputs: Vec<PathBuf> = a
-        .dirs
+    let dirs = expand_dirs(&a.dirs);
+    let inputs: Vec<PathBuf> = dirs
         .iter()
         .flat_map(|d| [d.join(MAP_PNG), d.join(METRICS_JSON)])
         .collect();
     let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
     crate::output::check_not_input("--out", &a.out, &refs)?;
     crate::output::check_file_target(&a.out)?;
-    check_memory(&a.dirs, a.text_scale, a.memory.budget())?;
-    let markdown = compare(&a.dirs, &a.out, a.text_scale)?;
+    check_memory(&dirs, a.text_scale, a.memory.budget())?;
+    let markdown = compare(&dirs, &a.out, a.text_scale)?;
     print!("{markdown}");
     Ok(())
 }
@@ -140,8 +141,49 @@ pub fn check_memory(
     budget.check(&what, est, "compare fewer or smaller maps")
 }
 
-/// Loads every folder, writes the figure to `out` and returns the Markdown table.
+/// The map folders `dirs` name: each one that holds `map.png`, and in place of a folder
+/// without one its subfolders that do (a `--fusion all` output: its rules in the
+/// order `map` writes them, then any others by name). A folder with neither stays, so
+/// that loading it names what is missing.
+pub fn expand_dirs(dirs: &[PathBuf]) -> Vec<PathBuf> {
+    const ORDER: [&str; 5] = [
+        "bayes",
+        "pim-tan",
+        "pim-odds",
+        "pim-power",
+        "bayes-plain-prior",
+    ];
+    let mut out = Vec::new();
+    for d in dirs {
+        if d.join(MAP_PNG).is_file() || !d.is_dir() {
+            out.push(d.clone());
+            continue;
+        }
+        let mut subs: Vec<PathBuf> = fs::read_dir(d)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.join(MAP_PNG).is_file())
+            .collect();
+        let rank = |p: &PathBuf| {
+            let n = folder_name(p);
+            (ORDER.iter().position(|o| *o == n).unwrap_or(ORDER.len()), n)
+        };
+        subs.sort_by_key(rank);
+        if subs.is_empty() {
+            out.push(d.clone());
+        } else {
+            out.extend(subs);
+        }
+    }
+    out
+}
+
+/// Loads every folder (see [`expand_dirs`]), writes the figure to `out` and returns
+/// the Markdown table.
 pub fn compare(dirs: &[PathBuf], out: &Path, text_scale: Option<usize>) -> Result<String> {
+    let dirs = &expand_dirs(dirs)[..];
     if dirs.is_empty() {
         return Err(Error::Usage("compare: give at least one map folder".into()));
     }

@@ -16,12 +16,12 @@ pub struct Args {
     /// Model file, or builtin:default / builtin:paper [default: the shipped fixtures/ism_12_10_1.json].
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// The world to evaluate in (TOML).
+    /// The world to evaluate in: a world file or builtin:NAME (default: builtin:four_boxes).
     #[arg(long)]
-    pub world: PathBuf,
+    pub world: Option<PathBuf>,
     /// Number of random valid poses.
     #[arg(long, default_value_t = 1000)]
-    pub positions: usize,
+    pub count: usize,
     /// Points per pose, uniform in the local disc.
     #[arg(long, default_value_t = 200)]
     pub points: usize,
@@ -35,17 +35,17 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(a: Args) -> Result<()> {
-    crate::limits::check_count("--positions", a.positions as u64, 1_000_000)?;
+    crate::limits::check_count("--count", a.count as u64, 1_000_000)?;
     crate::limits::check_count("--points", a.points as u64, 100_000)?;
     crate::limits::check_count(
-        "--positions × --points",
-        (a.positions as u64).saturating_mul(a.points as u64),
+        "--count × --points",
+        (a.count as u64).saturating_mul(a.points as u64),
         100_000_000,
     )?;
     let model = Model::load_or_default(a.model.as_deref())?;
-    let world = World::load_or_builtin(Some(&a.world))?;
+    let world = World::load_or_builtin(a.world.as_deref())?;
     let cfg = EvalConfig {
-        poses: a.positions,
+        poses: a.count,
         points_per_pose: a.points,
         seed: a.seed,
     };

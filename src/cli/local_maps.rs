@@ -20,7 +20,8 @@ pub struct Args {
     /// Model file, or builtin:default / builtin:paper [default: the shipped fixtures/ism_12_10_1.json].
     #[arg(long)]
     pub model: Option<PathBuf>,
-    /// World for Fig. 7 (TOML); not needed with --sensors.
+    /// World for Fig. 7: a world file or builtin:NAME (default: builtin:four_boxes); not
+    /// used with --sensors.
     #[arg(long)]
     pub world: Option<PathBuf>,
     /// Fig. 5: eight averaged readings 0..1023, comma-separated (paper sensors 1..8).
@@ -101,13 +102,10 @@ pub fn run(a: Args) -> Result<()> {
         println!("wrote {}", a.out.display());
         return Ok(());
     }
-    let wp = a.world.as_ref().ok_or_else(|| {
-        Error::Usage("local-maps: give --world W (Fig. 7) or --sensors S (Fig. 5)".into())
-    })?;
     if a.count == 0 {
         return Err(Error::Usage("--count must be at least 1".into()));
     }
-    let world = World::load_or_builtin(Some(wp))?;
+    let world = World::load_or_builtin(a.world.as_deref())?;
     let poses = local_maps::pick_test_poses(&world, a.count, a.seed);
     if poses.len() < a.count {
         return Err(Error::Usage(format!(

@@ -1,8 +1,9 @@
 //! The `gridfuse` command line. One file per command; each defines `Args` and `run`.
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 
 pub mod bench;
+pub mod common;
 pub mod compare;
 pub mod eval;
 pub mod fuse;
@@ -19,7 +20,7 @@ pub mod world_png;
 
 /// Occupancy-grid mapping for Khepera-class robots from 8 IR proximity sensors.
 #[derive(Debug, Parser)]
-#[command(name = "gridfuse", version, about)]
+#[command(name = "gridfuse", version, about, after_help = common::ENV_HELP)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
@@ -55,9 +56,52 @@ pub enum Command {
     Eval(eval::Args),
 }
 
+/// The command line's definition: every command accepts negative numbers as values
+/// (`--heading-deg -90`, `--origin-mm -100,-50`).
+pub fn command() -> clap::Command {
+    Cli::command().mut_subcommands(|c| c.allow_negative_numbers(true))
+}
+
+/// Parses `args` (the program name first) with [`command`]'s settings.
+pub fn parse_from<I, T>(args: I) -> Result<Cli, clap::Error>
+where
+    I: IntoIterator<Item = T>,
+    T: Into<std::ffi::OsString> + Clone,
+{
+    let mut cmd = command();
+    let matches = cmd.try_get_matches_from_mut(args)?;
+    Cli::from_arg_matches(&matches).map_err(|e| e.format(&mut cmd))
+}
+
+/// Prints a clap error in gridfuse's style (`gridfuse: error: …`, usage after it) and
+/// returns its exit code: 0 for --help and --version (printed as they are), 2 otherwise.
+fn report_parse_error(e: &clap::Error) -> i32 {
+    use clap::error::ErrorKind;
+    if matches!(
+        e.kind(),
+        ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+    ) {
+        let _ = e.print();
+        return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+            2
+        } else {
+            0
+        };
+    }
+    let text = e.render().to_string();
+    let text = text.strip_prefix("error: ").unwrap_or(&text);
+    eprint!("gridfuse: error: {text}");
+    2
+}
+
 /// Runs the command line; returns the process exit code.
 pub fn main() -> i32 {
-    let cli = Cli::parse();
+    let cli = match parse_from(std::env::args_os()) {
+        Ok(cli) => cli,
+        Err(e) => return report_parse_error(&e),
+    };
     let result: crate::Result<()> = match cli.command {
         Command::Map(a) => map::run(a),
         Command::Fuse(a) => fuse::run(a),

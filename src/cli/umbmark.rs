@@ -16,7 +16,7 @@ use crate::robot::wheels::{WheelParams, DEFAULT_EB, DEFAULT_ED, DEFAULT_SLIP};
 use crate::Result;
 
 /// Runs UMBmark on simulated wheels with known errors and reports how well it recovers
-/// them. With `--json` the last line of the output is one JSON object.
+/// them. With `--json` it prints one JSON object instead of the text.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
     /// True E_d = D_R/D_L of the simulated wheels.
@@ -40,7 +40,7 @@ pub struct Args {
     /// Seed of the slip noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Also print one JSON object as the last line.
+    /// Print one JSON object instead of the text.
     #[arg(long)]
     pub json: bool,
     /// Write the estimated calibration here (gridfuse-calib/1 JSON, atomically).
@@ -49,6 +49,14 @@ pub struct Args {
 }
 
 pub fn run(a: Args) -> Result<()> {
+    // The text report, unless --json prints JSON instead.
+    macro_rules! say {
+        ($($t:tt)*) => {
+            if !a.json {
+                println!($($t)*);
+            }
+        };
+    }
     let wheels = WheelParams {
         ed: a.ed,
         eb: a.eb,
@@ -65,17 +73,22 @@ pub fn run(a: Args) -> Result<()> {
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
     let report = umbmark(&wheels, &Calibration::nominal(), &cfg, &mut rng)?;
 
-    println!(
+    say!(
         "UMBmark: {} mm square, {} runs each way, {} pass(es), seed {}",
-        cfg.side_mm, cfg.runs, cfg.passes, a.seed
+        cfg.side_mm,
+        cfg.runs,
+        cfg.passes,
+        a.seed
     );
-    println!(
+    say!(
         "true wheels:  E_d {:.6}  E_b {:.6}  slip {}",
-        wheels.ed, wheels.eb, wheels.slip
+        wheels.ed,
+        wheels.eb,
+        wheels.slip
     );
     for (i, p) in report.passes.iter().enumerate() {
         let e = &p.estimate;
-        println!(
+        say!(
             "pass {}: odometry E_d {:.6} E_b {:.6}; x_cg,y_cg cw ({:.2}, {:.2}) ccw ({:.2}, {:.2}) mm; \
              E_max,syst {:.2} mm; alpha {:+.5} rad, beta {:+.5} rad -> E_d {:.6} E_b {:.6}",
             i + 1,
@@ -93,14 +106,14 @@ pub fn run(a: Args) -> Result<()> {
         );
     }
     let est = report.calibration;
-    println!(
+    say!(
         "estimated:    E_d {:.6}  E_b {:.6}  (error {:+.6}, {:+.6})",
         est.ed,
         est.eb,
         est.ed - wheels.ed,
         est.eb - wheels.eb
     );
-    println!(
+    say!(
         "E_max,syst:   before {:.2} mm, after {:.2} mm ({:.1}x smaller)",
         report.emax_before_mm,
         report.emax_after_mm,
@@ -110,7 +123,7 @@ pub fn run(a: Args) -> Result<()> {
         report
             .calibration_file(Some(&wheels), Some(a.seed))
             .save(out)?;
-        println!("wrote {}", out.display());
+        say!("wrote {}", out.display());
     }
     if a.json {
         let j = serde_json::json!({

@@ -12,9 +12,9 @@ use crate::{Error, Result};
 /// Renders a world's ground truth (occupied dark) as a PNG.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// World file (TOML).
+    /// A world file or builtin:NAME (default: builtin:four_boxes).
     #[arg(long)]
-    pub world: PathBuf,
+    pub world: Option<PathBuf>,
     /// Cell size, mm per pixel.
     #[arg(long, default_value_t = 1.0)]
     pub cell_mm: f64,
@@ -32,7 +32,7 @@ pub fn run(a: Args) -> Result<()> {
             a.cell_mm
         )));
     }
-    let world = World::load_or_builtin(Some(&a.world))?;
+    let world = World::load_or_builtin(a.world.as_deref())?;
     let (cols, rows) = TruthRaster::world_cells(&world, a.cell_mm)
         .map_err(|e| Error::Usage(format!("--cell-mm {}: {e}", a.cell_mm)))?;
     // The raster, the image and the PNG encoder's rows.
@@ -46,7 +46,8 @@ pub fn run(a: Args) -> Result<()> {
         est,
         "use a larger --cell-mm",
     )?;
-    crate::output::check_not_input("--out", &a.out, &[a.world.as_path()])?;
+    let inputs: Vec<&std::path::Path> = a.world.as_deref().into_iter().collect();
+    crate::output::check_not_input("--out", &a.out, &inputs)?;
     crate::output::check_file_target(&a.out)?;
     let r = TruthRaster::of_world(&world, a.cell_mm);
     write_png(&a.out, &GreyImage::from_truth(&r.cells, r.cols, r.rows))?;
