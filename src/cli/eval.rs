@@ -21,6 +21,7 @@ use crate::{Error, Result};
 /// every rule and every sensor model, and prints per-world and mean metrics beside the
 /// all-free map's accuracy.
 #[derive(Debug, ClapArgs)]
+#[command(after_help = crate::cli::common::ENV_HELP)]
 pub struct Args {
     /// Number of generated worlds (world i: `gridfuse world-gen --seed SEED+i`).
     #[arg(long, default_value_t = 20)]
@@ -69,9 +70,8 @@ pub struct Args {
     /// quality floor.
     #[arg(long)]
     pub check: bool,
-    /// Hide the progress bar.
-    #[arg(long, short)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub quiet: crate::cli::common::QuietArg,
 }
 
 fn suite_worlds(a: &Args) -> Result<Vec<SuiteWorld>> {
@@ -179,7 +179,7 @@ pub fn run(a: Args) -> Result<()> {
         ..SuiteConfig::default()
     };
     let mut backend = Backend::open(a.backend, false)?;
-    let bar = if a.quiet || !std::io::stderr().is_terminal() {
+    let bar = if a.quiet.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
         let pb = ProgressBar::new(2 * worlds.len() as u64);

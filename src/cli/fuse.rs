@@ -17,6 +17,7 @@ use crate::Result;
 /// truth) is --world, else the one the log's header names when it is built in or a file
 /// that exists; without one the map follows the run's poses.
 #[derive(Debug, ClapArgs)]
+#[command(after_help = crate::cli::common::ENV_HELP)]
 pub struct Args {
     /// Run log (JSON Lines, gridfuse-log/1, docs/FORMATS.md); `-` reads standard input.
     #[arg(long)]

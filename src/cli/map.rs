@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use clap::Args as ClapArgs;
 
+use crate::cli::common::progress_bar;
 use crate::cli::map_args::{check_fusable, MapArgs};
 use crate::cli::simulate::{summary_line, RunArgs};
 use crate::limits;
@@ -19,6 +20,7 @@ use crate::{Error, Result};
 /// Simulate (with UMBmark-calibrated odometry and periodic correction by default) and
 /// map; writes map.png, map.pgm/.yaml, map.npy, metrics.json and run.jsonl into --out.
 #[derive(Debug, ClapArgs)]
+#[command(after_help = crate::cli::common::ENV_HELP)]
 pub struct Args {
     #[command(flatten)]
     pub run: RunArgs,
@@ -98,7 +100,13 @@ pub fn map_log_bytes(
         world,
     };
     let t0 = std::time::Instant::now();
-    let results = job.run(&selected.stops, backend)?;
+    let bar = progress_bar(
+        (selected.stops.len() * options.variants.len()) as u64,
+        m.quiet.quiet,
+        "fusing stops",
+    );
+    let results = job.run_with_progress(&selected.stops, backend, &bar)?;
+    bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     let info = RunInfo {
         log_file,

@@ -88,6 +88,8 @@ pub struct MapArgs {
     #[arg(long, short)]
     pub verbose: bool,
     #[command(flatten)]
+    pub quiet: crate::cli::common::QuietArg,
+    #[command(flatten)]
     pub memory: MemoryArg,
 }
 

@@ -1,12 +1,11 @@
 //! `gridfuse train`: trains the 12-10-1 inverse sensor model online (paper §V) and
 //! writes the model file (DESIGN §6) with its training curve beside it.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args as ClapArgs;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
 use crate::eval::calibration::{calibrate_reference, CalibrationConfig};
@@ -103,6 +102,8 @@ pub struct Args {
     /// Stem of the curve files (STEM.csv, STEM.png) [default: beside --out, `OUT_curve`].
     #[arg(long)]
     pub curve: Option<PathBuf>,
+    #[command(flatten)]
+    pub quiet: crate::cli::common::QuietArg,
 }
 
 /// The curve stem for a model path: `dir/name.json` → `dir/name_curve`.
@@ -164,16 +165,8 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
 
-    let progress = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(cfg.max_samples);
-        pb.set_style(
-            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
+    let progress =
+        crate::cli::common::progress_bar(cfg.max_samples, a.quiet.quiet, "training (samples)");
     let set_cfg = SetConfig {
         seed: a.seed,
         mode: a.targets,

@@ -16,6 +16,7 @@ use crate::pipeline::backend::Backend;
 pub use crate::pipeline::stop_selection::{
     select_stops, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, SelectedStops, StopPolicy,
 };
+use crate::progress::{NoProgress, Progress};
 use crate::runlog::RunLog;
 use crate::world::{TruthRaster, World};
 use crate::{Error, Result};
@@ -117,6 +118,18 @@ pub fn variant_label(rule: FusionRule, prior: PriorMode) -> String {
 impl MapJob<'_> {
     /// Fuses the stops with every variant on `backend`.
     pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
+        self.run_with_progress(stops, backend, &NoProgress)
+    }
+
+    /// [`MapJob::run`], reporting the stops fused so far (over all variants: the length
+    /// is variants × stops) to `progress`. The CPU fuses in order in slices of about
+    /// 1 % of the stops (the same sums as all at once); the GPU reports per variant.
+    pub fn run_with_progress(
+        &self,
+        stops: &[MapStop],
+        backend: &mut Backend,
+        progress: &dyn Progress,
+    ) -> Result<Vec<MapResult>> {
         let o = &self.options;
         let observed = {
             let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
@@ -132,6 +145,7 @@ impl MapJob<'_> {
             )
         });
         let mut results = Vec::new();
+        let mut done = 0u64;
         for &(rule, prior) in &o.variants {
             let params = FusionParams::new(
                 rule,
@@ -142,7 +156,16 @@ impl MapJob<'_> {
                 self.model.radius_mm(),
             );
             let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-            backend.fuse(&mut map, self.model, &params, stops)?;
+            let slice = match backend {
+                Backend::Cpu => stops.len().div_ceil(100).max(1),
+                #[allow(unreachable_patterns)]
+                _ => stops.len().max(1),
+            };
+            for chunk in stops.chunks(slice) {
+                backend.fuse(&mut map, self.model, &params, chunk)?;
+                done += chunk.len() as u64;
+                progress.set_position(done);
+            }
             let probabilities = map.probabilities(rule);
             let metrics = match (&truth, self.world) {
                 (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
