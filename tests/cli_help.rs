@@ -1,0 +1,117 @@
+//! Every command's `--help` and the README agree: the README's "Options by command"
+//! lists exactly the options each command's help shows, and every command is listed.
+//! The help also documents the environment variables.
+
+mod common;
+
+use std::collections::BTreeSet;
+
+use common::gridfuse;
+
+/// The commands `gridfuse --help` lists (without `help`).
+fn commands() -> Vec<String> {
+    let (code, out, err) = gridfuse(&["--help"]);
+    assert_eq!(code, 0, "{err}");
+    out.lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| !l.trim().is_empty())
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|n| *n != "help")
+        .map(String::from)
+        .collect()
+}
+
+/// The long options a command's help shows (without --help and --version).
+fn help_flags(command: &str) -> BTreeSet<String> {
+    let (code, out, err) = gridfuse(&[command, "--help"]);
+    assert_eq!(code, 0, "{command}: {err}");
+    out.lines()
+        .filter_map(|l| {
+            let t = l.trim_start();
+            let t = match t.strip_prefix('-') {
+                Some(rest) if !rest.starts_with('-') => rest.get(3..)?, // "-v, --verbose"
+                _ => t,
+            };
+            let flag: String = t
+                .strip_prefix("--")?
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '-')
+                .collect();
+            (!flag.is_empty() && l.starts_with(' ')).then(|| format!("--{flag}"))
+        })
+        .filter(|f| f != "--help" && f != "--version")
+        .collect()
+}
+
+/// The README's list: `- \`gridfuse NAME\`: \`--a\` \`--b\` …` lines, by command.
+fn readme_flags() -> Vec<(String, BTreeSet<String>)> {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let section = readme
+        .split("### Options by command")
+        .nth(1)
+        .expect("README has an \"Options by command\" section");
+    section
+        .lines()
+        .filter_map(|l| l.strip_prefix("- `gridfuse "))
+        .map(|l| {
+            let (name, rest) = l.split_once("`:").expect("- `gridfuse NAME`: flags");
+            let flags = rest
+                .split('`')
+                .filter(|t| t.starts_with("--"))
+                .map(String::from)
+                .collect();
+            (name.to_string(), flags)
+        })
+        .collect()
+}
+
+#[test]
+fn the_readme_lists_every_command_with_the_options_its_help_shows() {
+    let listed = readme_flags();
+    let names: Vec<&String> = listed.iter().map(|(n, _)| n).collect();
+    let commands = commands();
+    assert_eq!(
+        names.iter().map(|s| s.as_str()).collect::<BTreeSet<_>>(),
+        commands.iter().map(|s| s.as_str()).collect::<BTreeSet<_>>(),
+        "commands in the README vs gridfuse --help"
+    );
+    for (name, flags) in &listed {
+        let help = help_flags(name);
+        assert!(help.len() >= 2, "{name}: parsed no options from its help");
+        let missing: Vec<_> = help.difference(flags).collect();
+        let stale: Vec<_> = flags.difference(&help).collect();
+        assert!(
+            missing.is_empty() && stale.is_empty(),
+            "gridfuse {name}: in --help but not the README: {missing:?}; in the README but not --help: {stale:?}"
+        );
+    }
+}
+
+#[test]
+fn help_documents_the_environment_and_usage_errors_look_like_other_errors() {
+    for args in [
+        &["--help"][..],
+        &["map", "--help"],
+        &["fuse", "--help"],
+        &["bench", "--help"],
+    ] {
+        let (code, out, _) = gridfuse(args);
+        assert_eq!(code, 0);
+        for var in [
+            "WGPU_BACKEND",
+            "WGPU_ADAPTER_NAME",
+            "WGPU_POWER_PREF",
+            "NODEVICE_SELECT",
+        ] {
+            assert!(out.contains(var), "{args:?} --help does not name {var}");
+        }
+    }
+    let (code, _, err) = gridfuse(&["map", "--no-such-flag"]);
+    assert_eq!(code, 2);
+    assert!(err.starts_with("gridfuse: error: "), "{err}");
+    // Negative numbers are values, not flags.
+    let (code, _, err) = gridfuse(&["local-maps", "--heading-deg", "-90", "--help"]);
+    assert_eq!(code, 0, "{err}");
+}
