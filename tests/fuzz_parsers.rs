@@ -10,8 +10,6 @@
 
 use std::path::Path;
 
-use clap::Parser;
-
 use gridfuse::fusion::cpu_mapper::fuse_stops;
 use gridfuse::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use gridfuse::ism::Model;

@@ -137,8 +137,8 @@ fn opt(v: Option<f64>) -> String {
 
 /// Markdown: one row per world for (model, rule), then a mean row.
 pub fn world_table(r: &SuiteReport, model: &str, rule: &str) -> String {
-    let mut s = format!(
-        "| world | kind | obstacles | passage mm | fused/stops | accuracy | all-free | margin | IoU occ | AUC | Brier | map coverage | min recall |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n"
+    let mut s = String::from(
+        "| world | kind | obstacles | passage mm | fused/stops | accuracy | all-free | margin | IoU occ | AUC | Brier | map coverage | min recall |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for w in &r.worlds {
         let Some(m) = w.maps.iter().find(|m| m.model == model && m.rule == rule) else {

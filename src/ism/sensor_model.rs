@@ -73,6 +73,8 @@ impl FromStr for IsmKind {
 }
 
 /// An inverse sensor model ready to map with.
+// One model per job, passed by reference: boxing the larger variant would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, PartialEq)]
 pub enum SensorModel {
     /// A learned network and its file's prior and radius.
