@@ -99,8 +99,15 @@ fn bad_inputs_are_clear_errors() {
     let (ok, _, e) = gridfuse(&["local-maps", "--sensors", "1,2,3,4,5,6,7,2000", "--out", p]);
     assert!(!ok && e.contains("0..1023"), "{e}");
     // Without --world (and --sensors), Fig. 7 is drawn in the built-in four_boxes world.
-    let (ok, _, e) = gridfuse(&["local-maps", "--count", "2", "--out", p]);
-    assert!(ok && png.is_file(), "{e}");
+    let fig7 = dir.path().join("fig7.png");
+    let (ok, _, e) = gridfuse(&[
+        "local-maps",
+        "--count",
+        "2",
+        "--out",
+        fig7.to_str().unwrap(),
+    ]);
+    assert!(ok && fig7.is_file(), "{e}");
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, "{\"format\": \"other\"}").unwrap();
     let (ok, _, e) = gridfuse(&[
