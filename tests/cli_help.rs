@@ -115,3 +115,28 @@ fn help_documents_the_environment_and_usage_errors_look_like_other_errors() {
     let (code, _, err) = gridfuse(&["local-maps", "--heading-deg", "-90", "--help"]);
     assert_eq!(code, 0, "{err}");
 }
+
+/// Mesa's device-select layer stays quiet without the user's help: no
+/// "XDG_RUNTIME_DIR is invalid" when that variable and NODEVICE_SELECT are unset.
+#[test]
+fn no_device_select_noise_without_xdg_runtime_dir() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("l.jsonl");
+    std::fs::write(
+        &log,
+        "{\"format\":\"gridfuse-log/1\"}\n{\"stop\":0,\"odom_pose\":[0,0,0],\"sensors\":[0,0,300,300,0,0,0,0]}\n",
+    )
+    .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridfuse"))
+        .args(["fuse", "--backend", "auto", "--log"])
+        .arg(&log)
+        .arg("--out")
+        .arg(dir.path().join("o"))
+        .env_remove("NODEVICE_SELECT")
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(!err.contains("XDG_RUNTIME_DIR"), "{err}");
+}
