@@ -8,6 +8,7 @@ use crate::fusion::cpu_mapper::observed_mask;
 use crate::fusion::metrics::{map_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
+use crate::output::markdown::MarkdownTable;
 use crate::output::{
     figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table,
 };
@@ -15,6 +16,7 @@ use crate::pipeline::backend::Backend;
 pub use crate::pipeline::stop_selection::{
     select_stops, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, SelectedStops, StopPolicy,
 };
+use crate::progress::{NoProgress, Progress};
 use crate::runlog::RunLog;
 use crate::world::{TruthRaster, World};
 use crate::{Error, Result};
@@ -29,13 +31,17 @@ pub struct MapOptions {
     pub eps: f32,
     /// Optional belief clamp (probabilities).
     pub clamp_belief: Option<(f32, f32)>,
+    /// Stops with a saturated reading.
     pub saturation: SaturationPolicy,
+    /// Which pose each stop is fused at.
     pub poses: PoseSource,
     /// Stops that repeat an already fused one (see [`RepeatRule`]).
     pub repeats: RepeatPolicy,
     /// Cell edge, mm.
     pub cell_mm: f32,
+    /// Map columns (along x).
     pub cols: usize,
+    /// Map rows (along y).
     pub rows: usize,
     /// World position of the map's lower-left corner, mm.
     pub origin_mm: [f32; 2],
@@ -79,11 +85,15 @@ pub fn mean_pose_error(log: &RunLog) -> Option<(f64, f64)> {
 pub struct MapResult {
     /// Folder-friendly name: `bayes`, `pim-tan`, …, `bayes-plain-prior`.
     pub label: String,
+    /// The fusion rule.
     pub rule: FusionRule,
+    /// The prior mode.
     pub prior: PriorMode,
+    /// The map of J-sums.
     pub map: GlobalMap,
     /// p = J⁻¹(S), row-major, row 0 = lowest y.
     pub probabilities: Vec<f32>,
+    /// Quality against the world's ground truth, when there is a world.
     pub metrics: Option<MapMetrics>,
 }
 
@@ -91,6 +101,7 @@ pub struct MapResult {
 pub struct MapJob<'a> {
     /// The inverse sensor model.
     pub model: &'a SensorModel,
+    /// Rules, cells, extent and stop policies.
     pub options: MapOptions,
     /// The world, for metrics (optional for real robots' logs).
     pub world: Option<&'a World>,
@@ -107,6 +118,18 @@ pub fn variant_label(rule: FusionRule, prior: PriorMode) -> String {
 impl MapJob<'_> {
     /// Fuses the stops with every variant on `backend`.
     pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
+        self.run_with_progress(stops, backend, &NoProgress)
+    }
+
+    /// [`MapJob::run`], reporting the stops fused so far (over all variants: the length
+    /// is variants × stops) to `progress`. The CPU fuses in order in slices of about
+    /// 1 % of the stops (the same sums as all at once); the GPU reports per variant.
+    pub fn run_with_progress(
+        &self,
+        stops: &[MapStop],
+        backend: &mut Backend,
+        progress: &dyn Progress,
+    ) -> Result<Vec<MapResult>> {
         let o = &self.options;
         let observed = {
             let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
@@ -122,6 +145,7 @@ impl MapJob<'_> {
             )
         });
         let mut results = Vec::new();
+        let mut done = 0u64;
         for &(rule, prior) in &o.variants {
             let params = FusionParams::new(
                 rule,
@@ -132,7 +156,16 @@ impl MapJob<'_> {
                 self.model.radius_mm(),
             );
             let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-            backend.fuse(&mut map, self.model, &params, stops)?;
+            let slice = match backend {
+                Backend::Cpu => stops.len().div_ceil(100).max(1),
+                #[allow(unreachable_patterns)]
+                _ => stops.len().max(1),
+            };
+            for chunk in stops.chunks(slice) {
+                backend.fuse(&mut map, self.model, &params, chunk)?;
+                done += chunk.len() as u64;
+                progress.set_position(done);
+            }
             let probabilities = map.probabilities(rule);
             let metrics = match (&truth, self.world) {
                 (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
@@ -164,10 +197,15 @@ impl MapJob<'_> {
 
 /// Everything `write_outputs` records beside the maps.
 pub struct RunInfo<'a> {
+    /// The run.
     pub log: &'a RunLog,
+    /// The stops that were fused, and what was skipped.
     pub selected: &'a SelectedStops,
+    /// Where the maps were made, for `metrics.json`.
     pub backend: String,
+    /// The options the maps were made with.
     pub options: &'a MapOptions,
+    /// Where the sensor model came from.
     pub model_source: String,
     /// The log file the run was read from: copied byte for byte into the output (a real
     /// robot's extra fields survive). `None` (a simulated run): the log is written.
@@ -177,20 +215,36 @@ pub struct RunInfo<'a> {
     pub log_bytes: Option<&'a [u8]>,
 }
 
+/// An f32 as the JSON number it prints as (`0.2`, not `0.20000000298023224`).
+pub fn json_f32(v: f32) -> Value {
+    format!("{v}")
+        .parse::<f64>()
+        .ok()
+        .and_then(serde_json::Number::from_f64)
+        .map_or(Value::Null, Value::Number)
+}
+
 fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
     let o = info.options;
+    let f = json_f32;
+    let extent = [
+        o.origin_mm[0],
+        o.origin_mm[1],
+        o.origin_mm[0] + o.cols as f32 * o.cell_mm,
+        o.origin_mm[1] + o.rows as f32 * o.cell_mm,
+    ];
     let mut v = json!({
         "rule": r.rule.name(),
-        "pim_k": r.rule.k(),
         "prior": match r.prior { PriorMode::Model => "model", PriorMode::None => "none" },
         "backend": info.backend,
         "model": info.model_source,
         "poses": match o.poses { PoseSource::Odometry => "odometry", PoseSource::Truth => "truth" },
-        "cell_mm": o.cell_mm,
+        "cell_mm": f(o.cell_mm),
         "size": [o.cols, o.rows],
-        "origin_mm": o.origin_mm,
-        "eps": o.eps,
-        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![a, b]),
+        "origin_mm": o.origin_mm.map(f),
+        "extent_mm": extent.map(f),
+        "eps": f(o.eps),
+        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![f(a), f(b)]),
         "stops_total": info.selected.total,
         "stops_fused": info.selected.stops.len(),
         "stops_skipped": info.selected.skipped_saturated + info.selected.skipped_repeats,
@@ -199,6 +253,9 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
         "saturation": match o.saturation { SaturationPolicy::Skip => "skip", SaturationPolicy::Keep => "keep" },
         "repeats": match o.repeats { RepeatPolicy::Skip(_) => "skip", RepeatPolicy::Fuse => "fuse" },
     });
+    if let FusionRule::PimPower { k } = r.rule {
+        v["pim_k"] = f(k);
+    }
     if let Some((mm, deg)) = mean_pose_error(info.log) {
         v["mean_pose_error_mm"] = json!(mm);
         v["mean_heading_error_deg"] = json!(deg);
@@ -250,24 +307,18 @@ pub fn metrics_table(results: &[MapResult]) -> Table {
     }
 }
 
-/// Markdown table of the results' metrics.
+/// Markdown table of the results' metrics: one row per map.
 pub fn metrics_markdown(results: &[MapResult]) -> String {
     let t = metrics_table(results);
-    let mut s = String::from("| map |");
-    for l in &t.row_labels {
-        s.push_str(&format!(" {l} |"));
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---|".repeat(t.row_labels.len()));
-    s.push('\n');
+    let mut header = vec!["map".to_string()];
+    header.extend(t.row_labels.iter().cloned());
+    let mut md = MarkdownTable::new(header);
     for (r, cells) in results.iter().zip(&t.cells) {
-        s.push_str(&format!("| {} |", r.label));
-        for c in cells {
-            s.push_str(&format!(" {c} |"));
-        }
-        s.push('\n');
+        let mut row = vec![r.label.clone()];
+        row.extend(cells.iter().cloned());
+        md.rows.push(row);
     }
-    s
+    md.render()
 }
 
 /// Writes the output folder atomically: with one variant its files sit in `out`;

@@ -214,6 +214,7 @@ enum Mode {
 /// The frontier explorer's state between steps.
 #[derive(Debug, Clone)]
 pub struct FrontierExplorer {
+    /// Its parameters.
     pub params: FrontierParams,
     memory: Option<VisitMemory>,
     plan: Option<Plan>,
@@ -245,6 +246,7 @@ pub struct FrontierExplorer {
 }
 
 impl FrontierExplorer {
+    /// A fresh explorer (empty memory: it starts at the first step's estimate).
     pub fn new(params: FrontierParams) -> Self {
         FrontierExplorer {
             params,
