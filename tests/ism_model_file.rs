@@ -27,7 +27,6 @@ fn the_shipped_model_is_valid_and_says_how_it_was_trained() {
     let t = &m.trained;
     for key in [
         "seed",
-        "world",
         "targets",
         "patterns",
         "mse",
@@ -36,8 +35,25 @@ fn the_shipped_model_is_valid_and_says_how_it_was_trained() {
     ] {
         assert!(t.get(key).is_some(), "trained.{key} missing");
     }
-    assert!(matches!(m.target_mode(), Some("truth" | "visible")));
-    assert_eq!(t["patterns"], 78 * 72);
+    assert!(matches!(
+        m.target_mode(),
+        Some("truth" | "visible" | "sensed")
+    ));
+    // Trained in generated worlds, its fusion reference calibrated on others.
+    assert!(t["worlds"].as_str().unwrap().starts_with("generated: 80"));
+    let r = m.fusion_reference.expect("a calibrated fusion reference");
+    assert!(r > m.prior && r < 0.5, "p_ref {r}");
+    assert_eq!(
+        t["calibration"]["fusion_reference"].as_f64().unwrap() as f32,
+        r
+    );
+    // The paper-setup model: one world, 78 positions × 72 headings, no reference.
+    let paper = Model::builtin("paper").unwrap();
+    paper.validate().unwrap();
+    assert_eq!(paper.trained["patterns"], 78 * 72);
+    assert_eq!(paper.trained["world"], "fixtures/worlds/training.toml");
+    assert_eq!(paper.fusion_reference, None);
+    assert_eq!(paper.reference(), paper.prior);
     // The recorded prior is the targets' occupied share.
     let share = t["occupied_share"].as_f64().unwrap();
     assert_eq!(share as f32, m.prior);

@@ -60,3 +60,33 @@ fn retraining_the_paper_setup_reproduces_the_paper_model_bit_for_bit() {
         "the file text"
     );
 }
+
+#[test]
+fn retraining_in_generated_worlds_reproduces_the_default_model_bit_for_bit() {
+    use gridfuse::eval::generated_training::{train_in_generated_worlds, GeneratedTraining};
+    let shipped = Model::default_model();
+    assert_eq!(shipped.target_mode(), Some("truth"));
+    let cfg = TrainConfig {
+        min_samples: 20_000_000,
+        max_samples: 20_000_000,
+        ..TrainConfig::default()
+    };
+    let set_cfg = SetConfig {
+        seed: cfg.seed,
+        mode: TargetMode::Truth,
+        ..SetConfig::default()
+    };
+    let (model, _) = train_in_generated_worlds(
+        &GeneratedTraining::default(),
+        set_cfg,
+        &cfg,
+        &gridfuse::progress::NoProgress,
+    )
+    .unwrap();
+    assert_eq!(model.trained, shipped.trained, "training record");
+    assert_eq!(
+        model.to_json().unwrap(),
+        shipped.to_json().unwrap(),
+        "the file text (weights, prior and fusion reference bit for bit)"
+    );
+}

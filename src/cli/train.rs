@@ -8,8 +8,8 @@ use clap::Args as ClapArgs;
 use indicatif::ProgressBar;
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
-use crate::eval::calibration::{calibrate_reference, CalibrationConfig};
-use crate::eval::world_gen::{generate, GenConfig, WorldKind};
+use crate::eval::generated_training::{train_in_generated_worlds, GeneratedTraining};
+use crate::eval::world_gen::WorldKind;
 use crate::ism::trainer::{
     self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES, DEFAULT_MIN_SAMPLES,
 };
@@ -55,9 +55,9 @@ pub struct Args {
     /// Generated worlds: share of the poses where no sensor reads anything that is kept.
     #[arg(long, default_value_t = 0.3)]
     pub silent_keep: f64,
-    /// Calibrate the fusion reference on this many generated worlds (seeds CALIBRATE_SEED+i,
-    /// apart from the training worlds and `gridfuse eval`'s); 0: none (the file's prior is
-    /// the reference). Default: 8 with --gen-worlds, else 0.
+    /// With --gen-worlds: calibrate the fusion reference on this many generated worlds
+    /// (seeds CALIBRATE_SEED+i, apart from the training worlds and `gridfuse eval`'s); 0:
+    /// none (the file's prior is the reference) [default: 8].
     #[arg(long)]
     pub calibrate: Option<usize>,
     /// Base seed of the calibration worlds.
@@ -175,33 +175,21 @@ pub fn run(a: Args) -> Result<()> {
         radius_mm: ISM_RADIUS_MM,
     };
     let start = Instant::now();
-    let (mut model, outcome) = if a.gen_worlds > 0 {
+    if a.gen_worlds == 0 && a.calibrate.is_some() {
+        return Err(Error::Usage(
+            "--calibrate goes with --gen-worlds (the paper's training keeps its prior)".into(),
+        ));
+    }
+    let (model, outcome) = if a.gen_worlds > 0 {
         train_generated(&a, set_cfg, &cfg, &progress)?
     } else {
         train_paper(&a, set_cfg, &cfg, &progress)?
     };
     progress.finish_and_clear();
-    let calibrate = a.calibrate.unwrap_or(if a.gen_worlds > 0 { 8 } else { 0 });
-    if calibrate > 0 {
-        let c = calibrate_reference(
-            &model,
-            &CalibrationConfig {
-                worlds: calibrate,
-                seed: a.calibrate_seed,
-                kind: a.gen_kind,
-                ..CalibrationConfig::default()
-            },
-        )?;
-        model.fusion_reference = Some(c.reference);
-        model.trained["calibration"] = serde_json::json!({
-            "worlds": format!("generated: {calibrate} {} worlds, seeds {}..", a.gen_kind, a.calibrate_seed),
-            "objective": "mean IoU_occ + mean (accuracy - all-free accuracy), Bayes, 1000 stops, 2 mm cells",
-            "candidates": c.candidates,
-            "fusion_reference": c.reference,
-        });
+    if let Some(r) = model.fusion_reference {
         eprintln!(
-            "calibrated the fusion reference on {calibrate} worlds: p_ref = {:.4} (prior {:.4})",
-            c.reference, model.prior
+            "calibrated the fusion reference: p_ref = {r:.4} (prior {:.4})",
+            model.prior
         );
     }
     let secs = start.elapsed().as_secs_f64();
@@ -220,40 +208,21 @@ fn train_generated(
                 .into(),
         ));
     }
-    let worlds = (0..a.gen_worlds)
-        .map(|i| {
-            generate(&GenConfig {
-                kind: a.gen_kind,
-                seed: a.gen_seed.wrapping_add(i as u64),
-                ..GenConfig::default()
-            })
-            .map(|g| g.world)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let sampling = training_set::PoseSampling {
-        run_stops: a.run_stops,
-        random_poses: a.random_poses,
-        near_poses: a.near_poses,
-        silent_keep: a.silent_keep,
+    let g = GeneratedTraining {
+        worlds: a.gen_worlds,
         seed: a.gen_seed,
+        kind: a.gen_kind,
+        sampling: training_set::PoseSampling {
+            run_stops: a.run_stops,
+            random_poses: a.random_poses,
+            near_poses: a.near_poses,
+            silent_keep: a.silent_keep,
+            seed: a.gen_seed,
+        },
+        calibrate: a.calibrate.unwrap_or(8),
+        calibrate_seed: a.calibrate_seed,
     };
-    let poses = training_set::poses_in_worlds(&worlds, &sampling)?;
-    let set = training_set::TrainingSet::build_at(&worlds, &poses, set_cfg);
-    let record = serde_json::json!({
-        "worlds": format!(
-            "generated: {} {} worlds, seeds {}..{}",
-            a.gen_worlds,
-            a.gen_kind,
-            a.gen_seed,
-            a.gen_seed.wrapping_add(a.gen_worlds as u64 - 1)
-        ),
-        "world_generator": {"kind": a.gen_kind.to_string(), "seed": a.gen_seed, "count": a.gen_worlds},
-        "run_stops_per_world": a.run_stops,
-        "random_poses_per_world": a.random_poses,
-        "near_poses_per_world": a.near_poses,
-        "silent_keep": a.silent_keep,
-    });
-    trainer::train_set_model(&set, record, cfg, progress)
+    train_in_generated_worlds(&g, set_cfg, cfg, progress)
 }
 
 fn train_paper(

@@ -7,6 +7,7 @@
 
 pub mod calibration;
 pub mod coverage;
+pub mod generated_training;
 pub mod quality;
 pub mod reachable;
 pub mod report;
