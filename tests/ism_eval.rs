@@ -98,6 +98,7 @@ fn band(m: &Model, s: &[f32; 8], x0: f32, x1: f32) -> f32 {
 #[test]
 fn a_wall_ahead_shows_as_occupied_ahead_and_free_behind() {
     let m = Model::default_model();
+    let p_ref = m.reference();
     let world = training_set::default_world();
     let ir = IrModel::default();
     for d in [45.0, 55.0] {
@@ -109,13 +110,18 @@ fn a_wall_ahead_shows_as_occupied_ahead_and_free_behind() {
         let ahead = band(&m, &s, d as f32 + 2.0, d as f32 + 12.0);
         let near = band(&m, &s, ROBOT_RADIUS_MM as f32 + 2.0, d as f32 - 10.0);
         let behind = band(&m, &s, -(d as f32) - 12.0, -(d as f32) - 2.0);
-        eprintln!("wall at {d} mm: ahead {ahead:.3}, between {near:.3}, behind {behind:.3}");
-        assert!(ahead > 0.4, "wall at {d} mm: p ahead {ahead}");
+        eprintln!(
+            "wall at {d} mm: ahead {ahead:.3}, between {near:.3}, behind {behind:.3} \
+             (fusion reference {p_ref:.3})"
+        );
+        // "Occupied" and "free" are judged against the model's fusion reference: the
+        // output the maps treat as no evidence either way (Model::reference).
+        assert!(ahead > 2.0 * p_ref, "wall at {d} mm: p ahead {ahead}");
         assert!(
-            near < 0.25,
+            near < 0.5 * p_ref,
             "wall at {d} mm: p between robot and wall {near}"
         );
-        assert!(behind < 0.1, "wall at {d} mm: p behind {behind}");
+        assert!(behind < 0.5 * p_ref, "wall at {d} mm: p behind {behind}");
         // Turned round, the rear sensors see it: occupied behind, free ahead.
         let back = Pose::new(310.0, 10.0 + d, std::f64::consts::FRAC_PI_2);
         let s = ir
