@@ -47,6 +47,8 @@
 //! - `gpu`: the wgpu backend (`gpu` module, [`pipeline::Backend`]'s GPU variant). The
 //!   adapter comes from `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and `WGPU_POWER_PREF`.
 //! - `world-files`: world TOML files and the built-in worlds ([`world::World::load`]).
+//! - `serve` (default): `gridfuse serve`, the HTTP mapping service (the `service`
+//!   module; axum, tokio). Turns on `cli`.
 //!
 //! As a library without the command line:
 //! `gridfuse = { version = "0.1", default-features = false, features = ["gpu"] }`.
@@ -73,6 +75,8 @@ pub mod pipeline;
 pub mod progress;
 pub mod robot;
 pub mod runlog;
+#[cfg(feature = "serve")]
+pub mod service;
 pub mod world;
 
 pub use error::{Error, Result};

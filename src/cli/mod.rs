@@ -12,6 +12,8 @@ pub mod ism_eval;
 pub mod local_maps;
 pub mod map;
 pub mod map_args;
+#[cfg(feature = "serve")]
+pub mod serve;
 pub mod simulate;
 pub mod train;
 pub mod umbmark;
@@ -54,6 +56,9 @@ pub enum Command {
     Bench(bench::Args),
     /// The map-quality suite: generated worlds × every rule × both sensor models.
     Eval(eval::Args),
+    /// The HTTP mapping service: upload runs, ask for maps, fetch them (docs/service.md).
+    #[cfg(feature = "serve")]
+    Serve(serve::Args),
 }
 
 /// The command line's definition: every command accepts negative numbers as values
@@ -116,6 +121,8 @@ pub fn main() -> i32 {
         Command::LocalMaps(a) => local_maps::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Eval(a) => eval::run(a),
+        #[cfg(feature = "serve")]
+        Command::Serve(a) => serve::run(a),
     };
     let code = match result {
         Ok(()) => 0,

@@ -1,0 +1,205 @@
+//! The service's data folder (`--data`): uploaded runs and maps, as atomic files.
+//!
+//! ```text
+//! DATA/runs/ID.jsonl          the run log, byte for byte as uploaded
+//! DATA/runs/ID.json           what the page lists: stops, bytes, upload time
+//! DATA/maps/ID/request.json   the run id and the normalised options
+//! DATA/maps/ID/out/           the finished map: the files `gridfuse fuse` writes
+//! DATA/maps/ID/error.json     why the job failed
+//! ```
+//!
+//! A map with `request.json` but neither `out/` nor `error.json` was queued or running
+//! when the service stopped: it is queued again on start. Every file is written to a
+//! temporary name and renamed, the output folder as a whole, so a crash leaves each
+//! either complete or absent.
+
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use serde_json::{json, Value};
+
+use crate::output::write_bytes;
+use crate::{Error, Result};
+
+/// A content id: 16 lowercase hex digits of the 64-bit FNV-1a hash of `parts`
+/// (each followed by a 0 byte), so the same upload or request gets the same id.
+pub fn content_id(parts: &[&[u8]]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in parts {
+        for &b in p.iter().chain(std::iter::once(&0u8)) {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    format!("{h:016x}")
+}
+
+/// Whether `s` has the shape of an id (so that it can name a file).
+pub fn is_id(s: &str) -> bool {
+    s.len() == 16 && s.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+}
+
+/// Seconds since the Unix epoch, for ordering.
+pub fn now_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// What the data folder holds about one map.
+#[derive(Debug, Clone)]
+pub struct StoredMap {
+    /// The map id.
+    pub id: String,
+    /// `request.json`: `run`, `options`, `created`.
+    pub request: Value,
+    /// `Some(Ok(metrics))` when done, `Some(Err(message))` when failed, `None` when
+    /// it still has to run.
+    pub outcome: Option<std::result::Result<Value, String>>,
+}
+
+/// The data folder.
+#[derive(Debug, Clone)]
+pub struct Store {
+    root: PathBuf,
+}
+
+fn read_json(path: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::invalid(path, format!("not valid JSON: {e}")))
+}
+
+fn write_json(path: &Path, v: &Value) -> Result<()> {
+    let text = serde_json::to_string_pretty(v).expect("JSON of plain values");
+    write_bytes(path, format!("{text}\n").as_bytes())
+}
+
+impl Store {
+    /// Opens (creating) the data folder.
+    pub fn open(root: &Path) -> Result<Store> {
+        for sub in ["runs", "maps"] {
+            let p = root.join(sub);
+            std::fs::create_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+        }
+        Ok(Store {
+            root: root.to_path_buf(),
+        })
+    }
+
+    /// The data folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// A run's log file.
+    pub fn run_path(&self, id: &str) -> PathBuf {
+        self.root.join("runs").join(format!("{id}.jsonl"))
+    }
+
+    /// Whether a run exists.
+    pub fn has_run(&self, id: &str) -> bool {
+        is_id(id) && self.root.join("runs").join(format!("{id}.json")).is_file()
+    }
+
+    /// Stores a run: the log first, then its summary (which marks it present).
+    pub fn put_run(&self, id: &str, bytes: &[u8], summary: &Value) -> Result<()> {
+        write_bytes(self.run_path(id), bytes)?;
+        write_json(&self.root.join("runs").join(format!("{id}.json")), summary)
+    }
+
+    /// A run's log bytes.
+    pub fn run_bytes(&self, id: &str) -> Result<Vec<u8>> {
+        let p = self.run_path(id);
+        std::fs::read(&p).map_err(|e| Error::io(&p, e))
+    }
+
+    /// Every run's summary (with its `id`), oldest first.
+    pub fn runs(&self) -> Result<Vec<Value>> {
+        let dir = self.root.join("runs");
+        let mut out = Vec::new();
+        for e in std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))? {
+            let p = e.map_err(|e| Error::io(&dir, e))?.path();
+            let Some(id) = p.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(".json")) else {
+                continue;
+            };
+            if !is_id(id) {
+                continue;
+            }
+            let mut v = read_json(&p)?;
+            v["id"] = json!(id);
+            out.push(v);
+        }
+        out.sort_by(|a, b| a["uploaded"].as_f64().partial_cmp(&b["uploaded"].as_f64()).unwrap_or(std::cmp::Ordering::Equal));
+        Ok(out)
+    }
+
+    /// A map's folder.
+    pub fn map_dir(&self, id: &str) -> PathBuf {
+        self.root.join("maps").join(id)
+    }
+
+    /// A finished map's output folder.
+    pub fn out_dir(&self, id: &str) -> PathBuf {
+        self.map_dir(id).join("out")
+    }
+
+    /// Records a map request (before it is queued).
+    pub fn put_request(&self, id: &str, request: &Value) -> Result<()> {
+        write_json(&self.map_dir(id).join("request.json"), request)
+    }
+
+    /// Records why a map failed.
+    pub fn put_error(&self, id: &str, message: &str) -> Result<()> {
+        write_json(
+            &self.map_dir(id).join("error.json"),
+            &json!({ "error": message }),
+        )
+    }
+
+    /// Forgets a failure (the map is queued again).
+    pub fn clear_error(&self, id: &str) {
+        let _ = std::fs::remove_file(self.map_dir(id).join("error.json"));
+    }
+
+    /// A finished map's metrics (`out/metrics.json`).
+    pub fn metrics(&self, id: &str) -> Result<Value> {
+        read_json(&self.out_dir(id).join("metrics.json"))
+    }
+
+    /// Every map the folder holds, oldest first.
+    pub fn maps(&self) -> Result<Vec<StoredMap>> {
+        let dir = self.root.join("maps");
+        let mut out = Vec::new();
+        for e in std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))? {
+            let p = e.map_err(|e| Error::io(&dir, e))?.path();
+            let Some(id) = p.file_name().and_then(|n| n.to_str()).map(str::to_string) else {
+                continue;
+            };
+            let req = p.join("request.json");
+            if !is_id(&id) || !req.is_file() {
+                continue;
+            }
+            let request = read_json(&req)?;
+            let outcome = if self.out_dir(&id).join("metrics.json").is_file() {
+                Some(Ok(self.metrics(&id)?))
+            } else if p.join("error.json").is_file() {
+                let e = read_json(&p.join("error.json"))?;
+                Some(Err(e["error"].as_str().unwrap_or("failed").to_string()))
+            } else {
+                None
+            };
+            out.push(StoredMap {
+                id,
+                request,
+                outcome,
+            });
+        }
+        out.sort_by(|a, b| {
+            a.request["created"]
+                .as_f64()
+                .partial_cmp(&b.request["created"].as_f64())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        Ok(out)
+    }
+}
