@@ -71,7 +71,7 @@ fn arg_value(key: &str, v: &Value) -> std::result::Result<String, String> {
 }
 
 /// The `--long-option` names in a message, written as the request's keys.
-fn as_keys(msg: &str) -> String {
+pub fn as_keys(msg: &str) -> String {
     let mut out = msg.to_string();
     // Longest first, so that `--repeat-mm` is not taken for `--repeats`' prefix.
     let mut keys: Vec<&str> = OPTION_KEYS.to_vec();

@@ -16,7 +16,7 @@ use serde_json::{json, Map, Value};
 use crate::limits::{human, MemoryBudget};
 use crate::service::jobs::{JobState, MapRecord, Submitted};
 use crate::service::metrics::Gauges;
-use crate::service::options::MapRequest;
+use crate::service::options::{as_keys, MapRequest};
 use crate::service::store::{content_id, is_id, now_s};
 use crate::service::worker::{parse_run, plan};
 use crate::service::Service;
@@ -108,6 +108,10 @@ async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
     if req.method() == Method::POST {
         // Page forms carry the token in a field, checked by the handler.
         if s.config.token.is_some() && !is_form(req.headers()) && !bearer_ok(&s, req.headers()) {
+            // Read (up to the limit) what the client sends, so that it gets to read
+            // the answer instead of a broken connection.
+            let limit = usize::try_from(s.config.max_upload).unwrap_or(usize::MAX);
+            let _ = axum::body::to_bytes(req.into_body(), limit).await;
             return unauthorised();
         }
         let declared = req
@@ -266,6 +270,11 @@ fn form_options(b: &[u8]) -> Result<(Vec<u8>, String), ApiError> {
     for (k, v) in fields {
         if k == "token" {
             token = v;
+        } else if !crate::service::options::OPTION_KEYS.contains(&k.as_str()) {
+            return Err(bad(format!(
+                "options: unknown key {k:?} (known: {}; a JSON body must start with '{{')",
+                crate::service::options::OPTION_KEYS.join(", ")
+            )));
         } else if !v.trim().is_empty() {
             obj.insert(k, Value::String(v.trim().to_string()));
         }
@@ -341,7 +350,11 @@ async fn request_map(
     b: Result<Bytes, BytesRejection>,
 ) -> Result<Response, ApiError> {
     let b = body(&s, b)?;
-    let form = is_form(&headers);
+    // `curl -d '{...}'` sends JSON as a form: a body that starts with `{` is JSON.
+    let form = is_form(&headers) && !b.trim_ascii_start().starts_with(b"{");
+    if !form && !bearer_ok(&s, &headers) {
+        return Ok(unauthorised());
+    }
     let b = if form {
         let (json_body, token) = form_options(&b)?;
         if !token_matches(&s, &token) {
@@ -375,7 +388,7 @@ async fn request_map(
         let model = args.load_model().map_err(|e| bad(format!("options: {e}")))?;
         plan(log, &args, &model, s2.config.max_cells)
             .map(|_| ())
-            .map_err(|e| bad(e.to_string()))
+            .map_err(|e| bad(as_keys(&e.to_string())))
     })
     .await?;
     let created = now_s();

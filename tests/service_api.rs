@@ -1,0 +1,174 @@
+//! `gridfuse serve` end to end over HTTP: upload → map → download, the downloaded
+//! map.npy against `gridfuse fuse` of the same log with the same options, shared
+//! results, the page, /healthz, /metrics, and the bearer token.
+
+mod service_support;
+
+use std::time::Duration;
+
+use service_support::*;
+
+#[test]
+fn upload_map_download_equals_fuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let log_path = simulate(dir.path(), "run.jsonl", 150, 7);
+    let log = std::fs::read(&log_path).unwrap();
+    let s = Server::start(&dir.path().join("data"), &[]);
+    let a = agent();
+
+    let run = upload(&a, &s, &log);
+    // The same log again: the same id, 200 instead of 201.
+    let (st, v) = post(&a, &s.at("/v1/runs"), "application/x-ndjson", &log);
+    assert_eq!((st, v["id"].as_str()), (200, Some(run.as_str())));
+
+    let opts = r#"{"fusion": "pim-tan", "cell_mm": 25, "poses": "truth"}"#;
+    let (st, v) = request_map(&a, &s, &run, opts);
+    assert_eq!(st, 202, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let done = wait_map(&a, &s, &id, Duration::from_secs(30));
+    assert_eq!(done["state"], "done", "{done}");
+    assert_eq!(done["error"], serde_json::Value::Null);
+    assert_eq!(done["metrics"]["rule"], "pim-tan");
+    assert_eq!(done["metrics"]["cell_mm"], 25.0);
+    assert!(done["metrics"]["accuracy"].as_f64().unwrap() > 0.5, "{done}");
+
+    // The same options written differently share the result.
+    let (st, v) = request_map(&a, &s, &run, r#"{"poses":"truth","cell_mm":25.0,"fusion":"pim-tan","prior":"model"}"#);
+    assert_eq!((st, v["id"].as_str()), (200, Some(id.as_str())), "{v}");
+
+    // The reference: `gridfuse fuse` of the same log with the same options.
+    let ref_dir = dir.path().join("ref");
+    let (code, err) = gridfuse(&[
+        "fuse",
+        "--log",
+        log_path.to_str().unwrap(),
+        "--out",
+        ref_dir.to_str().unwrap(),
+        "--fusion",
+        "pim-tan",
+        "--cell-mm",
+        "25",
+        "--poses",
+        "truth",
+        "--backend",
+        backend(),
+        "--quiet",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    for f in ["map.npy", "map.pgm", "map.png", "map.yaml"] {
+        let (st, got) = get(&a, &s.at(&format!("/v1/maps/{id}/{f}")));
+        assert_eq!(st, 200, "{f}");
+        let want = std::fs::read(ref_dir.join(f)).unwrap();
+        assert!(got == want, "{f} from the service differs from gridfuse fuse's");
+    }
+    let (st, m) = get(&a, &s.at(&format!("/v1/maps/{id}/metrics.json")));
+    assert_eq!(st, 200);
+    assert_eq!(json(&m)["stops_fused"], done["metrics"]["stops_fused"]);
+    let (st, r) = get(&a, &s.at(&format!("/v1/maps/{id}/run.jsonl")));
+    assert_eq!((st, r == log), (200, true));
+
+    // Several rules: one folder each.
+    let (st, v) = request_map(&a, &s, &run, r#"{"fusion": "all", "cell_mm": 50}"#);
+    assert_eq!(st, 202, "{v}");
+    let all = v["id"].as_str().unwrap().to_string();
+    let done = wait_map(&a, &s, &all, Duration::from_secs(30));
+    assert_eq!(done["metrics"]["maps"].as_array().unwrap().len(), 5, "{done}");
+    assert_eq!(get(&a, &s.at(&format!("/v1/maps/{all}/pim-odds/map.npy"))).0, 200);
+    assert_eq!(get(&a, &s.at(&format!("/v1/maps/{all}/maps.png"))).0, 200);
+    let (st, b) = get(&a, &s.at(&format!("/v1/maps/{all}/map.npy")));
+    assert_eq!(st, 404);
+    assert!(String::from_utf8_lossy(&b).contains("one folder each"));
+
+    // The page lists both with thumbnails and a form; the list and the run.
+    let (st, page) = get(&a, &s.at("/"));
+    let page = String::from_utf8(page).unwrap();
+    assert_eq!(st, 200);
+    assert!(page.contains(&format!("src=\"/v1/maps/{id}/map.png\"")), "{page}");
+    assert!(page.contains(&format!("src=\"/v1/maps/{all}/maps.png\"")));
+    assert!(page.contains(&format!("action=\"/v1/runs/{run}/maps\"")));
+    let (st, list) = get(&a, &s.at("/v1/maps"));
+    assert_eq!((st, json(&list)["maps"].as_array().unwrap().len()), (200, 2));
+    let (st, runs) = get(&a, &s.at("/v1/runs"));
+    assert_eq!(json(&runs)["runs"][0]["stops"], 150, "{st}");
+
+    // The page's form: a re-render at another resolution, answered with a redirect.
+    let (st, b, _) = call(
+        a.post(&s.at(&format!("/v1/runs/{run}/maps")))
+            .set("Content-Type", "application/x-www-form-urlencoded")
+            .send_bytes(b"fusion=bayes&cell_mm=40&prior=model&poses=odometry"),
+    );
+    // ureq follows the 303 to the page.
+    assert_eq!(st, 200);
+    assert!(String::from_utf8_lossy(&b).contains("gridfuse serve"));
+    let (_, list) = get(&a, &s.at("/v1/maps"));
+    let maps = json(&list)["maps"].as_array().unwrap().clone();
+    assert_eq!(maps.len(), 3);
+    assert!(maps.iter().any(|m| m["options"]["cell_mm"] == 40.0));
+
+    let (st, h) = get(&a, &s.at("/healthz"));
+    assert_eq!((st, json(&h)["status"].as_str()), (200, Some("ok")));
+    let (st, m) = get(&a, &s.at("/metrics"));
+    let m = String::from_utf8(m).unwrap();
+    assert_eq!(st, 200);
+    for want in [
+        "gridfuse_jobs{state=\"done\"}",
+        "gridfuse_jobs{state=\"queued\"}",
+        "gridfuse_maps_total",
+        "gridfuse_maps_per_second",
+        "gridfuse_cell_updates_per_second",
+        "gridfuse_backend_info{backend=",
+    ] {
+        assert!(m.contains(want), "{want} missing in\n{m}");
+    }
+    let total: f64 = m
+        .lines()
+        .find_map(|l| l.strip_prefix("gridfuse_maps_total "))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(total >= 2.0, "{m}");
+}
+
+#[test]
+fn token_guards_writes_only() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = std::fs::read(simulate(dir.path(), "run.jsonl", 40, 2)).unwrap();
+    let token = dir.path().join("token");
+    std::fs::write(&token, "s3cret-token\n").unwrap();
+    let s = Server::start(
+        &dir.path().join("data"),
+        &["--token-file", token.to_str().unwrap()],
+    );
+    let a = agent();
+    let (st, v) = post(&a, &s.at("/v1/runs"), "application/x-ndjson", &log);
+    assert_eq!(st, 401, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("Bearer"));
+    let (st, _, _) = call(
+        a.post(&s.at("/v1/runs"))
+            .set("Authorization", "Bearer wrong-token!")
+            .send_bytes(&log),
+    );
+    assert_eq!(st, 401);
+    let (st, b, _) = call(
+        a.post(&s.at("/v1/runs"))
+            .set("Authorization", "Bearer s3cret-token")
+            .send_bytes(&log),
+    );
+    assert_eq!(st, 201);
+    let run = json(&b)["id"].as_str().unwrap().to_string();
+    // Reads need no token; map requests do (JSON and form alike).
+    assert_eq!(get(&a, &s.at("/v1/runs")).0, 200);
+    assert_eq!(request_map(&a, &s, &run, "{}").0, 401);
+    let (st, _, _) = call(
+        a.post(&s.at(&format!("/v1/runs/{run}/maps")))
+            .set("Content-Type", "application/x-www-form-urlencoded")
+            .send_bytes(b"fusion=bayes&token=nope"),
+    );
+    assert_eq!(st, 401);
+    let (st, b, _) = call(
+        a.post(&s.at(&format!("/v1/runs/{run}/maps")))
+            .set("Authorization", "Bearer s3cret-token")
+            .send_bytes(b"{}"),
+    );
+    assert_eq!(st, 202, "{}", String::from_utf8_lossy(&b));
+}
