@@ -120,11 +120,21 @@ async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
             .and_then(|v| v.to_str().ok())
             .and_then(|v| v.parse::<u64>().ok());
         if declared.is_some_and(|n| n > s.config.max_upload) {
-            return too_large(&s).into_response();
+            // The body is not read: the connection cannot carry another request.
+            let mut r = too_large(&s).into_response();
+            r.headers_mut()
+                .insert(header::CONNECTION, HeaderValue::from_static("close"));
+            return r;
         }
     }
     match tokio::time::timeout(s.config.request_timeout, next.run(req)).await {
-        Ok(r) => r,
+        Ok(mut r) => {
+            if r.status() == StatusCode::PAYLOAD_TOO_LARGE {
+                r.headers_mut()
+                    .insert(header::CONNECTION, HeaderValue::from_static("close"));
+            }
+            r
+        }
         Err(_) => ApiError(
             StatusCode::REQUEST_TIMEOUT,
             format!(

@@ -120,6 +120,14 @@ impl Server {
 
 impl Drop for Server {
     fn drop(&mut self) {
+        if std::thread::panicking() {
+            let status = self.child.try_wait();
+            eprintln!(
+                "server {} (exit: {status:?}) stderr:\n{}",
+                self.url,
+                self.stderr.lock().unwrap()
+            );
+        }
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
