@@ -30,10 +30,18 @@ fn upload_map_download_equals_fuse() {
     assert_eq!(done["error"], serde_json::Value::Null);
     assert_eq!(done["metrics"]["rule"], "pim-tan");
     assert_eq!(done["metrics"]["cell_mm"], 25.0);
-    assert!(done["metrics"]["accuracy"].as_f64().unwrap() > 0.5, "{done}");
+    assert!(
+        done["metrics"]["accuracy"].as_f64().unwrap() > 0.5,
+        "{done}"
+    );
 
     // The same options written differently share the result.
-    let (st, v) = request_map(&a, &s, &run, r#"{"poses":"truth","cell_mm":25.0,"fusion":"pim-tan","prior":"model"}"#);
+    let (st, v) = request_map(
+        &a,
+        &s,
+        &run,
+        r#"{"poses":"truth","cell_mm":25.0,"fusion":"pim-tan","prior":"model"}"#,
+    );
     assert_eq!((st, v["id"].as_str()), (200, Some(id.as_str())), "{v}");
 
     // The reference: `gridfuse fuse` of the same log with the same options.
@@ -59,7 +67,10 @@ fn upload_map_download_equals_fuse() {
         let (st, got) = get(&a, &s.at(&format!("/v1/maps/{id}/{f}")));
         assert_eq!(st, 200, "{f}");
         let want = std::fs::read(ref_dir.join(f)).unwrap();
-        assert!(got == want, "{f} from the service differs from gridfuse fuse's");
+        assert!(
+            got == want,
+            "{f} from the service differs from gridfuse fuse's"
+        );
     }
     let (st, m) = get(&a, &s.at(&format!("/v1/maps/{id}/metrics.json")));
     assert_eq!(st, 200);
@@ -72,8 +83,15 @@ fn upload_map_download_equals_fuse() {
     assert_eq!(st, 202, "{v}");
     let all = v["id"].as_str().unwrap().to_string();
     let done = wait_map(&a, &s, &all, Duration::from_secs(30));
-    assert_eq!(done["metrics"]["maps"].as_array().unwrap().len(), 5, "{done}");
-    assert_eq!(get(&a, &s.at(&format!("/v1/maps/{all}/pim-odds/map.npy"))).0, 200);
+    assert_eq!(
+        done["metrics"]["maps"].as_array().unwrap().len(),
+        5,
+        "{done}"
+    );
+    assert_eq!(
+        get(&a, &s.at(&format!("/v1/maps/{all}/pim-odds/map.npy"))).0,
+        200
+    );
     assert_eq!(get(&a, &s.at(&format!("/v1/maps/{all}/maps.png"))).0, 200);
     let (st, b) = get(&a, &s.at(&format!("/v1/maps/{all}/map.npy")));
     assert_eq!(st, 404);
@@ -83,11 +101,17 @@ fn upload_map_download_equals_fuse() {
     let (st, page) = get(&a, &s.at("/"));
     let page = String::from_utf8(page).unwrap();
     assert_eq!(st, 200);
-    assert!(page.contains(&format!("src=\"/v1/maps/{id}/map.png\"")), "{page}");
+    assert!(
+        page.contains(&format!("src=\"/v1/maps/{id}/map.png\"")),
+        "{page}"
+    );
     assert!(page.contains(&format!("src=\"/v1/maps/{all}/maps.png\"")));
     assert!(page.contains(&format!("action=\"/v1/runs/{run}/maps\"")));
     let (st, list) = get(&a, &s.at("/v1/maps"));
-    assert_eq!((st, json(&list)["maps"].as_array().unwrap().len()), (200, 2));
+    assert_eq!(
+        (st, json(&list)["maps"].as_array().unwrap().len()),
+        (200, 2)
+    );
     let (st, runs) = get(&a, &s.at("/v1/runs"));
     assert_eq!(json(&runs)["runs"][0]["stops"], 150, "{st}");
 

@@ -68,11 +68,17 @@ fn bad_bodies_get_clear_4xx() {
     let dir = tempfile::tempdir().unwrap();
     let log = std::fs::read(simulate(dir.path(), "run.jsonl", 30, 3)).unwrap();
     let text = String::from_utf8(log.clone()).unwrap();
-    let s = Server::start(&dir.path().join("data"), &["--max-upload", "1MiB", "--max-cells", "1000000"]);
+    let s = Server::start(
+        &dir.path().join("data"),
+        &["--max-upload", "1MiB", "--max-cells", "1000000"],
+    );
     let a = agent();
     let up = |body: &[u8]| post(&a, &s.at("/v1/runs"), "application/x-ndjson", body);
     let expect = |(st, v): (u16, serde_json::Value), code: u16, needle: &str| {
-        let msg = v["error"].as_str().unwrap_or_else(|| panic!("no error in {v}")).to_string();
+        let msg = v["error"]
+            .as_str()
+            .unwrap_or_else(|| panic!("no error in {v}"))
+            .to_string();
         assert_eq!(st, code, "{msg}");
         assert!(msg.contains(needle), "{needle:?} not in {msg:?}");
     };
@@ -82,18 +88,29 @@ fn bad_bodies_get_clear_4xx() {
     expect(up(&log[..cut]), 400, "run.jsonl:2: (line): not valid JSON");
     // Wrong header.
     let wrong = text.replacen("gridfuse-log/1", "gridfuse-log/9", 1);
-    expect(up(wrong.as_bytes()), 400, "run.jsonl:1: format: expected \"gridfuse-log/1\"");
+    expect(
+        up(wrong.as_bytes()),
+        400,
+        "run.jsonl:1: format: expected \"gridfuse-log/1\"",
+    );
     expect(up(b""), 400, "run.jsonl:1: format: empty log");
     expect(up(b"\xff\xfe\n"), 400, "not UTF-8");
     // Huge numbers in a stop.
     let lines: Vec<&str> = text.lines().collect();
     let mut stop: serde_json::Value = serde_json::from_str(lines[1]).unwrap();
-    let key = if stop.get("odom_pose").is_some() { "odom_pose" } else { "pose" };
+    let key = if stop.get("odom_pose").is_some() {
+        "odom_pose"
+    } else {
+        "pose"
+    };
     stop[key][0] = serde_json::json!(1e300);
     let huge = format!("{}\n{}\n", lines[0], stop);
     let (st, v) = up(huge.as_bytes());
     assert_eq!(st, 400, "{v}");
-    assert!(v["error"].as_str().unwrap().starts_with("run.jsonl:2: "), "{v}");
+    assert!(
+        v["error"].as_str().unwrap().starts_with("run.jsonl:2: "),
+        "{v}"
+    );
 
     // A 1 GB body, declared: refused from its header, before it is read.
     let gb = 1u64 << 30;
@@ -102,7 +119,10 @@ fn bad_bodies_get_clear_4xx() {
     );
     let (code, answer) = raw_stream(&s.url, &head, gb);
     assert_eq!(code, 413, "{answer}");
-    assert!(answer.contains("larger than this server's limit of 1.0 MiB (--max-upload)"), "{answer}");
+    assert!(
+        answer.contains("larger than this server's limit of 1.0 MiB (--max-upload)"),
+        "{answer}"
+    );
     // A 1 GB body, chunked (no length): refused once past the limit.
     let head = "POST /v1/runs HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n";
     let (code, answer) = raw_stream(&s.url, head, gb);
@@ -111,17 +131,37 @@ fn bad_bodies_get_clear_4xx() {
     // Map requests.
     let run = upload(&a, &s, &log);
     let map = |body: &str| request_map(&a, &s, &run, body);
-    expect(map(r#"{"cel_mm": 20}"#), 400, "options: unknown key \"cel_mm\"");
-    expect(map(r#"{"fusion": "nope"}"#), 400, "unknown fusion rule \"nope\"");
+    expect(
+        map(r#"{"cel_mm": 20}"#),
+        400,
+        "options: unknown key \"cel_mm\"",
+    );
+    expect(
+        map(r#"{"fusion": "nope"}"#),
+        400,
+        "unknown fusion rule \"nope\"",
+    );
     expect(map(r#"{"cell_mm": -3}"#), 400, "`cell_mm` must be positive");
     expect(map(r#"{"cell_mm": 1e308}"#), 400, "cell_mm");
     expect(map(r#"{"size": [1e12, 1e12]}"#), 400, "`size`");
     expect(map(r#"{"size": "5000x5000"}"#), 400, "--max-cells");
     expect(map(r#"{"cell_mm": 0.1}"#), 400, "cells");
-    expect(map(r#"{"origin_mm": [1e30, 0], "size": "10x10"}"#), 400, "`origin_mm`");
-    expect(map(r#"{"model": "/etc/passwd"}"#), 400, "built-in model name");
+    expect(
+        map(r#"{"origin_mm": [1e30, 0], "size": "10x10"}"#),
+        400,
+        "`origin_mm`",
+    );
+    expect(
+        map(r#"{"model": "/etc/passwd"}"#),
+        400,
+        "built-in model name",
+    );
     expect(map(r#"{"clamp_belief": "0.9,0.1"}"#), 400, "`clamp_belief`");
-    expect(map(r#"{"pim_k": "NaN", "fusion": "pim-power"}"#), 400, "`pim_k`");
+    expect(
+        map(r#"{"pim_k": "NaN", "fusion": "pim-power"}"#),
+        400,
+        "`pim_k`",
+    );
     expect(map(r#"{"fusion": {"a": 1}}"#), 400, "fusion");
     expect(map("[1, 2]"), 400, "options");
     expect(map(r#"{"fusion": "bayes""#), 400, "options: not valid JSON");
@@ -137,7 +177,11 @@ fn bad_bodies_get_clear_4xx() {
         404,
         "no run \"0123456789abcdef\"",
     );
-    expect(request_map(&a, &s, "..%2F..%2Fetc", "{}"), 400, "expected 16 hexadecimal digits");
+    expect(
+        request_map(&a, &s, "..%2F..%2Fetc", "{}"),
+        400,
+        "expected 16 hexadecimal digits",
+    );
     let (st, b) = get(&a, &s.at("/v1/maps/0123456789abcdef"));
     assert_eq!(st, 404, "{}", String::from_utf8_lossy(&b));
     let (st, _) = get(&a, &s.at("/v1/maps/0123456789abcdef/secret.txt"));

@@ -20,7 +20,8 @@ fn two_hundred_requests_sixteen_at_once() {
     let a = agent();
     let runs: Vec<String> = (0..3)
         .map(|i| {
-            let log = std::fs::read(simulate(dir.path(), &format!("r{i}.jsonl"), 40, 10 + i)).unwrap();
+            let log =
+                std::fs::read(simulate(dir.path(), &format!("r{i}.jsonl"), 40, 10 + i)).unwrap();
             assert!(log.len() < 64 << 10);
             upload(&a, &s, &log)
         })
@@ -31,8 +32,12 @@ fn two_hundred_requests_sixteen_at_once() {
     let t0 = Instant::now();
     let threads: Vec<_> = (0..16)
         .map(|_| {
-            let (next, results, runs, oversize) =
-                (next.clone(), results.clone(), runs.clone(), oversize.clone());
+            let (next, results, runs, oversize) = (
+                next.clone(),
+                results.clone(),
+                runs.clone(),
+                oversize.clone(),
+            );
             let url = s.url.clone();
             std::thread::spawn(move || {
                 let a = agent();
@@ -83,11 +88,18 @@ fn two_hundred_requests_sixteen_at_once() {
     for (i, (st, id, retry)) in &results {
         match st {
             202 => {
-                assert!(accepted.insert(id.clone().unwrap()), "request {i}: a repeated id");
+                assert!(
+                    accepted.insert(id.clone().unwrap()),
+                    "request {i}: a repeated id"
+                );
             }
             429 => {
                 full += 1;
-                let secs: u64 = retry.as_deref().expect("429 has Retry-After").parse().unwrap();
+                let secs: u64 = retry
+                    .as_deref()
+                    .expect("429 has Retry-After")
+                    .parse()
+                    .unwrap();
                 assert!((1..=60).contains(&secs));
             }
             413 => {
@@ -128,9 +140,18 @@ fn two_hundred_requests_sixteen_at_once() {
             .unwrap()
     };
     assert_eq!(value("gridfuse_maps_total ") as usize, accepted.len());
-    assert_eq!(value("gridfuse_jobs{state=\"done\"} ") as usize, accepted.len());
-    assert_eq!(value("gridfuse_rejected_total{reason=\"queue_full\"} ") as usize, full);
-    assert_eq!(value("gridfuse_rejected_total{reason=\"too_large\"} ") as usize, large);
+    assert_eq!(
+        value("gridfuse_jobs{state=\"done\"} ") as usize,
+        accepted.len()
+    );
+    assert_eq!(
+        value("gridfuse_rejected_total{reason=\"queue_full\"} ") as usize,
+        full
+    );
+    assert_eq!(
+        value("gridfuse_rejected_total{reason=\"too_large\"} ") as usize,
+        large
+    );
     eprintln!(
         "all done after {:.2} s; {}",
         t0.elapsed().as_secs_f64(),

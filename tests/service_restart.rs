@@ -21,7 +21,10 @@ fn kill9_during_a_job_then_restart() {
     let (st, v) = request_map(&a, &s, &run, r#"{"cell_mm": 20}"#);
     assert_eq!(st, 202, "{v}");
     let first = v["id"].as_str().unwrap().to_string();
-    assert_eq!(wait_map(&a, &s, &first, Duration::from_secs(30))["state"], "done");
+    assert_eq!(
+        wait_map(&a, &s, &first, Duration::from_secs(30))["state"],
+        "done"
+    );
     let (_, first_npy) = get(&a, &s.at(&format!("/v1/maps/{first}/map.npy")));
 
     // Slow jobs (every rule at 4 mm cells), then SIGKILL while one is running.
@@ -32,7 +35,10 @@ fn kill9_during_a_job_then_restart() {
                 &a,
                 &s,
                 &big_run,
-                &format!(r#"{{"fusion": "all", "cell_mm": {}}}"#, 4.0 + i as f64 * 0.5),
+                &format!(
+                    r#"{{"fusion": "all", "cell_mm": {}}}"#,
+                    4.0 + i as f64 * 0.5
+                ),
             );
             assert_eq!(st, 202, "{v}");
             v["id"].as_str().unwrap().to_string()
@@ -44,7 +50,11 @@ fn kill9_during_a_job_then_restart() {
         if json(&b)["state"] == "running" {
             break;
         }
-        assert!(t0.elapsed() < Duration::from_secs(20), "never running: {}", json(&b));
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "never running: {}",
+            json(&b)
+        );
         std::thread::sleep(Duration::from_millis(2));
     }
     s.kill9();
@@ -69,7 +79,10 @@ fn kill9_during_a_job_then_restart() {
     for id in &ids {
         let v = wait_map(&a, &s, id, Duration::from_secs(60));
         assert_eq!(v["state"], "done", "{v}");
-        assert_eq!(get(&a, &s.at(&format!("/v1/maps/{id}/bayes/map.npy"))).0, 200);
+        assert_eq!(
+            get(&a, &s.at(&format!("/v1/maps/{id}/bayes/map.npy"))).0,
+            200
+        );
     }
     drop(s);
 
@@ -82,16 +95,24 @@ fn kill9_during_a_job_then_restart() {
                 &a,
                 &s,
                 &big_run,
-                &format!(r#"{{"fusion": "all", "cell_mm": {}}}"#, 6.0 + i as f64 * 0.5),
+                &format!(
+                    r#"{{"fusion": "all", "cell_mm": {}}}"#,
+                    6.0 + i as f64 * 0.5
+                ),
             );
             assert_eq!(st, 202, "{v}");
             v["id"].as_str().unwrap().to_string()
         })
         .collect();
-    let status = s.term(Duration::from_secs(30)).expect("exits after SIGTERM");
+    let status = s
+        .term(Duration::from_secs(30))
+        .expect("exits after SIGTERM");
     assert!(status.success(), "{status:?}: {}", s.stderr.lock().unwrap());
     let s = Server::start(&data, &["--batch", "1"]);
     for id in &more {
-        assert_eq!(wait_map(&a, &s, id, Duration::from_secs(60))["state"], "done");
+        assert_eq!(
+            wait_map(&a, &s, id, Duration::from_secs(60))["state"],
+            "done"
+        );
     }
 }

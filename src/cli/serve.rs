@@ -53,9 +53,12 @@ pub struct Args {
 
 pub fn run(a: Args) -> Result<()> {
     if a.queue == 0 || a.batch == 0 {
-        return Err(Error::Usage("--queue and --batch must be at least 1".into()));
+        return Err(Error::Usage(
+            "--queue and --batch must be at least 1".into(),
+        ));
     }
-    if !(a.request_timeout.is_finite() && a.request_timeout > 0.0 && a.request_timeout <= 86_400.0) {
+    if !(a.request_timeout.is_finite() && a.request_timeout > 0.0 && a.request_timeout <= 86_400.0)
+    {
         return Err(Error::Usage(format!(
             "--request-timeout must be in (0, 86400] seconds, got {}",
             a.request_timeout

@@ -34,8 +34,7 @@ pub fn is_label(s: &str) -> bool {
 }
 
 fn num(v: &Value, digits: usize) -> String {
-    v.as_f64()
-        .map_or("-".into(), |x| format!("{x:.digits$}"))
+    v.as_f64().map_or("-".into(), |x| format!("{x:.digits$}"))
 }
 
 const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}\
@@ -48,7 +47,11 @@ code{font-size:.85em}form.rerender input{width:5em}.err{max-width:28em;font-size
 fn map_row(o: &mut String, r: &MapRecord) {
     let opt = &r.options;
     let id = escape(&r.id);
-    let _ = write!(o, "<tr id=\"map-{id}\"><td><code>{id}</code><br>run <code>{}</code></td>", escape(&r.run));
+    let _ = write!(
+        o,
+        "<tr id=\"map-{id}\"><td><code>{id}</code><br>run <code>{}</code></td>",
+        escape(&r.run)
+    );
     let thumb = match (&r.state, opt["fusion"].as_str()) {
         (JobState::Done(_), Some("all")) => format!("/v1/maps/{id}/maps.png"),
         (JobState::Done(_), _) => format!("/v1/maps/{id}/map.png"),
@@ -105,7 +108,10 @@ fn map_row(o: &mut String, r: &MapRecord) {
 
 fn rerender_form(o: &mut String, run: &str, with_token: bool) {
     let run = escape(run);
-    let _ = write!(o, "<form class=\"rerender\" method=\"post\" action=\"/v1/runs/{run}/maps\">");
+    let _ = write!(
+        o,
+        "<form class=\"rerender\" method=\"post\" action=\"/v1/runs/{run}/maps\">"
+    );
     o.push_str("<select name=\"fusion\" aria-label=\"fusion rule\">");
     for r in ["bayes", "pim-tan", "pim-odds", "pim-power", "all"] {
         let _ = write!(o, "<option>{r}</option>");
@@ -124,7 +130,11 @@ pub fn render(s: &Service) -> Result<String> {
     let runs = s.store.runs()?;
     let maps: Vec<MapRecord> = {
         let t = s.jobs.lock();
-        t.order.iter().rev().filter_map(|id| t.maps.get(id).cloned()).collect()
+        t.order
+            .iter()
+            .rev()
+            .filter_map(|id| t.maps.get(id).cloned())
+            .collect()
     };
     let busy = maps
         .iter()
@@ -134,7 +144,10 @@ pub fn render(s: &Service) -> Result<String> {
     if busy {
         o.push_str("<meta http-equiv=\"refresh\" content=\"2\">");
     }
-    let _ = write!(o, "<style>{STYLE}</style></head><body><h1>gridfuse serve</h1>");
+    let _ = write!(
+        o,
+        "<style>{STYLE}</style></head><body><h1>gridfuse serve</h1>"
+    );
     let counts = s.jobs.lock().counts();
     let _ = write!(
         o,
@@ -152,7 +165,9 @@ pub fn render(s: &Service) -> Result<String> {
     );
     let _ = write!(o, "<h2>Runs ({})</h2>", runs.len());
     if runs.is_empty() {
-        o.push_str("<p>No runs yet: <code>curl --data-binary @run.jsonl http://HOST/v1/runs</code></p>");
+        o.push_str(
+            "<p>No runs yet: <code>curl --data-binary @run.jsonl http://HOST/v1/runs</code></p>",
+        );
     } else {
         o.push_str("<table><tr><th>run</th><th>stops</th><th>world</th><th>maps</th><th>map it again</th></tr>");
         for r in &runs {

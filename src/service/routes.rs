@@ -42,7 +42,10 @@ fn not_found(what: &str, id: &str) -> ApiError {
 }
 
 fn internal(e: impl std::fmt::Display) -> ApiError {
-    ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("internal error: {e}"))
+    ApiError(
+        StatusCode::INTERNAL_SERVER_ERROR,
+        format!("internal error: {e}"),
+    )
 }
 
 /// The service's router.
@@ -60,7 +63,12 @@ pub fn router(s: Arc<Service>) -> Router {
         .route("/v1/maps/{id}", get(map_status))
         .route("/v1/maps/{id}/{file}", get(map_file))
         .route("/v1/maps/{id}/{variant}/{file}", get(variant_file))
-        .fallback(|| async { ApiError(StatusCode::NOT_FOUND, "no such route (see /v1 in docs/service.md)".into()) })
+        .fallback(|| async {
+            ApiError(
+                StatusCode::NOT_FOUND,
+                "no such route (see /v1 in docs/service.md)".into(),
+            )
+        })
         .layer(DefaultBodyLimit::max(limit))
         .layer(middleware::from_fn_with_state(s.clone(), guard))
         .with_state(s)
@@ -191,7 +199,10 @@ pub fn gauges(s: &Service) -> Gauges {
 async fn prometheus(State(s): Shared) -> Response {
     let text = s.metrics.render(&gauges(&s));
     (
-        [(header::CONTENT_TYPE, "text/plain; version=0.0.4; charset=utf-8")],
+        [(
+            header::CONTENT_TYPE,
+            "text/plain; version=0.0.4; charset=utf-8",
+        )],
         text,
     )
         .into_response()
@@ -203,10 +214,7 @@ async fn page(State(s): Shared) -> Result<Html<String>, ApiError> {
 
 /// `POST /v1/runs`: stores a run log; `201 {"id", "stops"}` (`200` when the same log
 /// was uploaded before).
-async fn upload(
-    State(s): Shared,
-    b: Result<Bytes, BytesRejection>,
-) -> Result<Response, ApiError> {
+async fn upload(State(s): Shared, b: Result<Bytes, BytesRejection>) -> Result<Response, ApiError> {
     let b = body(&s, b)?;
     blocking(move || {
         let log = parse_run(&b, MemoryBudget::default()).map_err(|e| bad(e.to_string()))?;
@@ -289,7 +297,10 @@ fn form_options(b: &[u8]) -> Result<(Vec<u8>, String), ApiError> {
             obj.insert(k, Value::String(v.trim().to_string()));
         }
     }
-    Ok((serde_json::to_vec(&Value::Object(obj)).expect("JSON"), token))
+    Ok((
+        serde_json::to_vec(&Value::Object(obj)).expect("JSON"),
+        token,
+    ))
 }
 
 /// `application/x-www-form-urlencoded` pairs.
@@ -395,7 +406,9 @@ async fn request_map(
     blocking(move || {
         let bytes = s2.store.run_bytes(&run2).map_err(internal)?;
         let log = parse_run(&bytes, MemoryBudget::default()).map_err(|e| bad(e.to_string()))?;
-        let model = args.load_model().map_err(|e| bad(format!("options: {e}")))?;
+        let model = args
+            .load_model()
+            .map_err(|e| bad(format!("options: {e}")))?;
         plan(log, &args, &model, s2.config.max_cells)
             .map(|_| ())
             .map_err(|e| bad(as_keys(&e.to_string())))
@@ -435,8 +448,7 @@ fn full(s: &Service) -> Response {
         StatusCode::TOO_MANY_REQUESTS,
         format!(
             "the queue is full ({} jobs, --queue); try again in {} s",
-            s.jobs.capacity,
-            secs
+            s.jobs.capacity, secs
         ),
     )
     .into_response();
@@ -475,7 +487,12 @@ const FILES: [(&str, &str); 7] = [
     ("run.jsonl", "application/x-ndjson"),
 ];
 
-async fn send_file(s: &Service, id: &str, variant: Option<&str>, file: &str) -> Result<Response, ApiError> {
+async fn send_file(
+    s: &Service,
+    id: &str,
+    variant: Option<&str>,
+    file: &str,
+) -> Result<Response, ApiError> {
     check_id("map", id)?;
     let Some((_, mime)) = FILES.iter().find(|(n, _)| *n == file) else {
         return Err(ApiError(

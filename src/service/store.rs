@@ -36,7 +36,9 @@ pub fn content_id(parts: &[&[u8]]) -> String {
 
 /// Whether `s` has the shape of an id (so that it can name a file).
 pub fn is_id(s: &str) -> bool {
-    s.len() == 16 && s.bytes().all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
+    s.len() == 16
+        && s.bytes()
+            .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
 
 /// Seconds since the Unix epoch, for ordering.
@@ -119,7 +121,11 @@ impl Store {
         let mut out = Vec::new();
         for e in std::fs::read_dir(&dir).map_err(|e| Error::io(&dir, e))? {
             let p = e.map_err(|e| Error::io(&dir, e))?.path();
-            let Some(id) = p.file_name().and_then(|n| n.to_str()).and_then(|n| n.strip_suffix(".json")) else {
+            let Some(id) = p
+                .file_name()
+                .and_then(|n| n.to_str())
+                .and_then(|n| n.strip_suffix(".json"))
+            else {
                 continue;
             };
             if !is_id(id) {
@@ -129,7 +135,12 @@ impl Store {
             v["id"] = json!(id);
             out.push(v);
         }
-        out.sort_by(|a, b| a["uploaded"].as_f64().partial_cmp(&b["uploaded"].as_f64()).unwrap_or(std::cmp::Ordering::Equal));
+        out.sort_by(|a, b| {
+            a["uploaded"]
+                .as_f64()
+                .partial_cmp(&b["uploaded"].as_f64())
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
         Ok(out)
     }
 

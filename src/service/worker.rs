@@ -60,12 +60,7 @@ pub struct Plan {
 
 /// Resolves `args` against a run as `gridfuse fuse` does, refusing maps of more than
 /// `max_cells` cells and maps that no fused stop lies on.
-pub fn plan(
-    log: RunLog,
-    args: &MapArgs,
-    model: &SensorModel,
-    max_cells: u64,
-) -> Result<Plan> {
+pub fn plan(log: RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -> Result<Plan> {
     let path = Path::new(RUN_NAME);
     let world = header_world(&log)?;
     let options = args.options_for_log(world.as_ref(), &log, path, model.radius_mm())?;
@@ -139,11 +134,7 @@ impl Worker {
 
     /// Maps a batch of jobs taken from the queue, one result per job in order. The
     /// one place that decides how a batch runs on the backend.
-    pub fn run_batch(
-        &mut self,
-        service: &Service,
-        jobs: &[MapRecord],
-    ) -> Vec<Result<JobOutcome>> {
+    pub fn run_batch(&mut self, service: &Service, jobs: &[MapRecord]) -> Vec<Result<JobOutcome>> {
         jobs.iter().map(|j| self.run_one(service, j)).collect()
     }
 
@@ -214,7 +205,9 @@ pub fn work(mut worker: Worker, service: Arc<Service>) {
             match r {
                 Ok(outcome) => {
                     service.metrics.add_map(outcome.cell_updates);
-                    service.jobs.finish(&job.id, JobState::Done(outcome.metrics));
+                    service
+                        .jobs
+                        .finish(&job.id, JobState::Done(outcome.metrics));
                 }
                 Err(e) => {
                     let msg = e.to_string();

@@ -40,7 +40,14 @@ impl Server {
     /// Starts the binary on `data` with `extra` options and waits for its address.
     pub fn start(data: &Path, extra: &[&str]) -> Server {
         let mut child = Command::new(env!("CARGO_BIN_EXE_gridfuse"))
-            .args(["serve", "--listen", "127.0.0.1:0", "--backend", backend(), "--data"])
+            .args([
+                "serve",
+                "--listen",
+                "127.0.0.1:0",
+                "--backend",
+                backend(),
+                "--data",
+            ])
             .arg(data)
             .args(extra)
             .env("NODEVICE_SELECT", "1")
@@ -70,12 +77,7 @@ impl Server {
         let url = line
             .split_whitespace()
             .find(|w| w.starts_with("http://"))
-            .unwrap_or_else(|| {
-                panic!(
-                    "no address in {line:?}; stderr: {}",
-                    err.lock().unwrap()
-                )
-            })
+            .unwrap_or_else(|| panic!("no address in {line:?}; stderr: {}", err.lock().unwrap()))
             .to_string();
         // Keep draining standard output so the server never blocks on it.
         std::thread::spawn(move || {
@@ -156,7 +158,11 @@ pub fn call(r: Result<ureq::Response, ureq::Error>) -> (u16, Vec<u8>, Option<Str
 
 /// POST `body` (as `content_type`) to `url`.
 pub fn post(a: &ureq::Agent, url: &str, content_type: &str, body: &[u8]) -> (u16, Value) {
-    let (st, b, _) = call(a.post(url).set("Content-Type", content_type).send_bytes(body));
+    let (st, b, _) = call(
+        a.post(url)
+            .set("Content-Type", content_type)
+            .send_bytes(body),
+    );
     (st, json(&b))
 }
 
@@ -210,12 +216,23 @@ pub fn wait_map(a: &ureq::Agent, s: &Server, id: &str, limit: Duration) -> Value
 pub fn simulate(dir: &Path, name: &str, stops: usize, seed: u64) -> PathBuf {
     let out = dir.join(name);
     let st = Command::new(env!("CARGO_BIN_EXE_gridfuse"))
-        .args(["simulate", "--stops", &stops.to_string(), "--seed", &seed.to_string(), "--out"])
+        .args([
+            "simulate",
+            "--stops",
+            &stops.to_string(),
+            "--seed",
+            &seed.to_string(),
+            "--out",
+        ])
         .arg(&out)
         .env("NODEVICE_SELECT", "1")
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     out
 }
 
