@@ -10,6 +10,7 @@ pub mod metrics;
 pub mod options;
 pub mod page;
 pub mod routes;
+pub mod run_cache;
 pub mod store;
 pub mod worker;
 
@@ -60,6 +61,8 @@ pub struct Service {
     pub jobs: Jobs,
     /// The counters.
     pub metrics: Metrics,
+    /// Parsed runs.
+    pub runs: run_cache::RunCache,
     /// The backend (`gpu` or `cpu`).
     pub backend: String,
     /// The adapter, or `none`.
@@ -97,9 +100,22 @@ impl Service {
             store,
             jobs,
             metrics: Metrics::default(),
+            runs: run_cache::RunCache::new(256 << 20),
             backend: name,
             adapter,
         })
+    }
+
+    /// A stored run, parsed (from the cache, or read and parsed and cached).
+    pub fn run(&self, id: &str) -> Result<std::sync::Arc<run_cache::CachedRun>> {
+        if let Some(r) = self.runs.get(id) {
+            return Ok(r);
+        }
+        let bytes = self.store.run_bytes(id)?;
+        let log = worker::parse_run(&bytes, crate::limits::MemoryBudget::default())?;
+        let r = std::sync::Arc::new(run_cache::CachedRun { bytes, log });
+        self.runs.put(id, r.clone());
+        Ok(r)
     }
 }
 

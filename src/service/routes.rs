@@ -17,6 +17,7 @@ use crate::limits::{human, MemoryBudget};
 use crate::service::jobs::{JobState, MapRecord, Submitted};
 use crate::service::metrics::Gauges;
 use crate::service::options::{as_keys, MapRequest};
+use crate::service::run_cache::CachedRun;
 use crate::service::store::{content_id, is_id, now_s};
 use crate::service::worker::{parse_run, plan};
 use crate::service::Service;
@@ -219,16 +220,24 @@ async fn upload(State(s): Shared, b: Result<Bytes, BytesRejection>) -> Result<Re
     blocking(move || {
         let log = parse_run(&b, MemoryBudget::default()).map_err(|e| bad(e.to_string()))?;
         let id = content_id(&[b"run", &b]);
+        let stops = log.stops.len();
         let existed = s.store.has_run(&id);
         if !existed {
             let summary = json!({
-                "stops": log.stops.len(),
+                "stops": stops,
                 "bytes": b.len(),
                 "world": log.header.world,
                 "uploaded": now_s(),
             });
             s.store.put_run(&id, &b, &summary).map_err(internal)?;
         }
+        s.runs.put(
+            &id,
+            Arc::new(CachedRun {
+                bytes: b.to_vec(),
+                log,
+            }),
+        );
         let status = if existed {
             StatusCode::OK
         } else {
@@ -237,7 +246,7 @@ async fn upload(State(s): Shared, b: Result<Bytes, BytesRejection>) -> Result<Re
         Ok((
             status,
             [(header::LOCATION, format!("/v1/runs/{id}"))],
-            Json(json!({ "id": id, "stops": log.stops.len() })),
+            Json(json!({ "id": id, "stops": stops })),
         )
             .into_response())
     })
@@ -404,12 +413,11 @@ async fn request_map(
     let run2 = run.clone();
     let args = req.args.clone();
     blocking(move || {
-        let bytes = s2.store.run_bytes(&run2).map_err(internal)?;
-        let log = parse_run(&bytes, MemoryBudget::default()).map_err(|e| bad(e.to_string()))?;
+        let run = s2.run(&run2).map_err(internal)?;
         let model = args
             .load_model()
             .map_err(|e| bad(format!("options: {e}")))?;
-        plan(log, &args, &model, s2.config.max_cells)
+        plan(&run.log, &args, &model, s2.config.max_cells)
             .map(|_| ())
             .map_err(|e| bad(as_keys(&e.to_string())))
     })

@@ -48,8 +48,6 @@ pub fn header_world(log: &RunLog) -> Result<Option<World>> {
 
 /// A job resolved against its run: what will be fused, on which grid.
 pub struct Plan {
-    /// The run.
-    pub log: RunLog,
     /// The world for the metrics, when the header names a built-in one.
     pub world: Option<World>,
     /// The resolved options (the grid fitted to the run when it follows it).
@@ -60,10 +58,10 @@ pub struct Plan {
 
 /// Resolves `args` against a run as `gridfuse fuse` does, refusing maps of more than
 /// `max_cells` cells and maps that no fused stop lies on.
-pub fn plan(log: RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -> Result<Plan> {
+pub fn plan(log: &RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -> Result<Plan> {
     let path = Path::new(RUN_NAME);
-    let world = header_world(&log)?;
-    let options = args.options_for_log(world.as_ref(), &log, path, model.radius_mm())?;
+    let world = header_world(log)?;
+    let options = args.options_for_log(world.as_ref(), log, path, model.radius_mm())?;
     let cells = options.cols as u64 * options.rows as u64;
     if cells > max_cells {
         return Err(Error::Usage(format!(
@@ -71,8 +69,8 @@ pub fn plan(log: RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) ->
             options.cols, options.rows
         )));
     }
-    let selected = select_stops(&log, &options.stop_policy(), path)?;
-    check_fusable(&log, &selected, path)?;
+    let selected = select_stops(log, &options.stop_policy(), path)?;
+    check_fusable(log, &selected, path)?;
     let grid = MapGrid {
         cols: options.cols,
         rows: options.rows,
@@ -90,7 +88,6 @@ pub fn plan(log: RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) ->
         ));
     }
     Ok(Plan {
-        log,
         world,
         options,
         selected,
@@ -141,9 +138,8 @@ impl Worker {
     fn run_one(&mut self, service: &Service, job: &MapRecord) -> Result<JobOutcome> {
         let args = crate::service::options::MapRequest::from_normalised(&job.options)?;
         let model = self.model(&args)?;
-        let bytes = service.store.run_bytes(&job.run)?;
-        let log = parse_run(&bytes, MemoryBudget::default())?;
-        let p = plan(log, &args, &model, service.config.max_cells)?;
+        let run = service.run(&job.run)?;
+        let p = plan(&run.log, &args, &model, service.config.max_cells)?;
         let o = &p.options;
         #[cfg(feature = "gpu")]
         let mut cpu = None;
@@ -161,13 +157,13 @@ impl Worker {
         };
         let results = job_run.run(&p.selected.stops, backend)?;
         let info = RunInfo {
-            log: &p.log,
+            log: &run.log,
             selected: &p.selected,
             backend: backend.describe_for(&model),
             options: o,
             model_source: args.model_source(),
             log_file: None,
-            log_bytes: Some(&bytes),
+            log_bytes: Some(&run.bytes),
         };
         write_outputs(
             &service.store.out_dir(&job.id),
