@@ -44,7 +44,7 @@ for run in "${ids[@]}"; do
   curl -sf -H 'Content-Type: application/json' -d "{\"cell_mm\": $cell}" "$url/v1/runs/$run/maps" >/dev/null
 done
 while :; do
-  done_n=$(curl -sf "$url/v1/maps" | grep -oE '"state":"(done|failed)"' | wc -l)
+  done_n=$(curl -sf "$url/v1/maps" | { grep -oE '"state":"(done|failed)"' || true; } | wc -l)
   [ "$done_n" -ge "$runs" ] && break
   sleep 0.01
 done

@@ -40,7 +40,7 @@ fn num(v: &Value, digits: usize) -> String {
 const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}\
 h1{font-size:1.4em}h2{font-size:1.15em;margin-top:1.6em}\
 table{border-collapse:collapse}td,th{border:1px solid #ccc;padding:.3em .5em;vertical-align:top;font-size:.9em}\
-th{background:#f3f3f3;text-align:left}img.thumb{width:160px;image-rendering:pixelated;border:1px solid #999;background:#888}\
+th{background:#f3f3f3;text-align:left}img.thumb{width:160px;}img.wide{width:480px;}img.thumb{image-rendering:pixelated;border:1px solid #999;background:#888}\
 .state-done{color:#060}.state-failed{color:#a00}.state-queued,.state-running{color:#850}\
 code{font-size:.85em}form.rerender input{width:5em}.err{max-width:28em;font-size:.85em;color:#a00}";
 
@@ -60,7 +60,12 @@ fn map_row(o: &mut String, r: &MapRecord) {
     if thumb.is_empty() {
         o.push_str("<td>-</td>");
     } else {
-        let _ = write!(o, "<td><a href=\"{thumb}\"><img class=\"thumb\" src=\"{thumb}\" alt=\"map {id}\"></a></td>");
+        let class = if thumb.ends_with("maps.png") {
+            "thumb wide"
+        } else {
+            "thumb"
+        };
+        let _ = write!(o, "<td><a href=\"{thumb}\"><img class=\"{class}\" src=\"{thumb}\" alt=\"map {id}\"></a></td>");
     }
     let _ = write!(
         o,
