@@ -194,7 +194,20 @@ impl Worker {
 pub fn work(mut worker: Worker, service: Arc<Service>) {
     while let Some(batch) = service.jobs.take_batch(service.config.batch) {
         let t0 = Instant::now();
-        let results = worker.run_batch(&service, &batch);
+        // A panic (a bug) fails the batch's jobs, not the service.
+        let results = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            worker.run_batch(&service, &batch)
+        }))
+        .unwrap_or_else(|_| {
+            batch
+                .iter()
+                .map(|_| {
+                    Err(Error::Gpu(
+                        "internal error: the worker panicked on this batch".into(),
+                    ))
+                })
+                .collect()
+        });
         let secs = t0.elapsed().as_secs_f64();
         service.metrics.add_busy(secs);
         for (job, r) in batch.iter().zip(results) {
