@@ -1,7 +1,7 @@
 // Struct layouts shared with Rust: the twins of src/gpu/layout.rs. The test
 // tests/gpu_shaders.rs checks every member offset and struct size against Rust.
 
-// Per-map constants (uniform).
+// Per-batch constants (uniform): the grid every map of the batch shares.
 struct FuseParams {
     origin_mm: vec2<f32>,
     cell_mm: f32,
@@ -10,6 +10,14 @@ struct FuseParams {
     rows: u32,
     groups_x: u32,
     n_items: u32,
+    map_cells: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+// One variant's numeric constants (its rule and clamp flag are overrides).
+struct VariantParams {
     eps: f32,
     j_prior: f32,
     clamp_lo: f32,
@@ -20,7 +28,8 @@ struct FuseParams {
     _pad2: f32,
 }
 
-// One stop: pose, the sensor half of the first layer, its span table and its tiles.
+// One stop of one map group: pose, the sensor half of the first layer, its span
+// table and where the group's maps start.
 struct GpuStop {
     pos_mm: vec2<f32>,
     cos_sin: vec2<f32>,
@@ -28,11 +37,15 @@ struct GpuStop {
     row0: u32,
     n_rows: u32,
     span_base: u32,
-    tile_base: u32,
-    n_tiles: u32,
+    map_base: u32,
+}
+
+// One fusion dispatch: its work items.
+struct GpuDispatch {
+    work_base: u32,
+    n_work: u32,
     groups_x: u32,
-    _pad0: u32,
-    _pad1: u32,
+    _pad: u32,
 }
 
 // A point for the network kernel: world position and stop index.

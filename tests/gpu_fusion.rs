@@ -214,11 +214,11 @@ fn many_small_batches_equal_one() {
     let mut a = start.clone();
     let sa = one.fuse(&mut a, &net, &p, &stops).expect("GPU fusion");
     let mut many = mapper(ctx);
-    many.max_stops_per_batch = 7;
+    many.steps_per_submit = 7;
     let mut b = start.clone();
     let sb = many.fuse(&mut b, &net, &p, &stops).expect("GPU fusion");
-    assert_eq!(sa.batches, 1);
-    assert_eq!(sb.batches, 120usize.div_ceil(7) as u32);
+    assert_eq!(sa.submits, 1);
+    assert_eq!(sb.submits, 120usize.div_ceil(7) as u32);
     assert_eq!(sa.cell_updates, sb.cell_updates);
     assert_eq!(a.sum, b.sum, "batching must not change a single bit");
 }

@@ -4,8 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use gridfuse::gpu::layout::{
-    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuStop, Kernel,
-    SHARED_SOURCES,
+    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuDispatch, GpuStop, Kernel,
+    VariantParams, SHARED_SOURCES,
 };
 
 /// Parses and validates one kernel; on failure, an error naming file and line.
@@ -97,6 +97,7 @@ struct RustLayout {
 
 fn rust_layouts() -> Vec<RustLayout> {
     let pad = offset_of!(FuseParams, _pad);
+    let vpad = offset_of!(VariantParams, _pad);
     vec![
         RustLayout {
             wgsl_name: "FuseParams",
@@ -109,14 +110,24 @@ fn rust_layouts() -> Vec<RustLayout> {
                 ("rows", offset_of!(FuseParams, rows)),
                 ("groups_x", offset_of!(FuseParams, groups_x)),
                 ("n_items", offset_of!(FuseParams, n_items)),
-                ("eps", offset_of!(FuseParams, eps)),
-                ("j_prior", offset_of!(FuseParams, j_prior)),
-                ("clamp_lo", offset_of!(FuseParams, clamp_lo)),
-                ("clamp_hi", offset_of!(FuseParams, clamp_hi)),
-                ("k", offset_of!(FuseParams, k)),
+                ("map_cells", offset_of!(FuseParams, map_cells)),
                 ("_pad0", pad),
                 ("_pad1", pad + 4),
                 ("_pad2", pad + 8),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "VariantParams",
+            size: size_of::<VariantParams>(),
+            members: vec![
+                ("eps", offset_of!(VariantParams, eps)),
+                ("j_prior", offset_of!(VariantParams, j_prior)),
+                ("clamp_lo", offset_of!(VariantParams, clamp_lo)),
+                ("clamp_hi", offset_of!(VariantParams, clamp_hi)),
+                ("k", offset_of!(VariantParams, k)),
+                ("_pad0", vpad),
+                ("_pad1", vpad + 4),
+                ("_pad2", vpad + 8),
             ],
         },
         RustLayout {
@@ -129,11 +140,17 @@ fn rust_layouts() -> Vec<RustLayout> {
                 ("row0", offset_of!(GpuStop, row0)),
                 ("n_rows", offset_of!(GpuStop, n_rows)),
                 ("span_base", offset_of!(GpuStop, span_base)),
-                ("tile_base", offset_of!(GpuStop, tile_base)),
-                ("n_tiles", offset_of!(GpuStop, n_tiles)),
-                ("groups_x", offset_of!(GpuStop, groups_x)),
-                ("_pad0", offset_of!(GpuStop, _pad)),
-                ("_pad1", offset_of!(GpuStop, _pad) + 4),
+                ("map_base", offset_of!(GpuStop, map_base)),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "GpuDispatch",
+            size: size_of::<GpuDispatch>(),
+            members: vec![
+                ("work_base", offset_of!(GpuDispatch, work_base)),
+                ("n_work", offset_of!(GpuDispatch, n_work)),
+                ("groups_x", offset_of!(GpuDispatch, groups_x)),
+                ("_pad", offset_of!(GpuDispatch, _pad)),
             ],
         },
         RustLayout {
@@ -207,8 +224,9 @@ fn shader_files_do_not_restate_shared_constants() {
         for (name, text) in kernel_parts(k).into_iter().skip(1) {
             for c in [
                 "const ISM_HIDDEN",
-                "const TILE_W",
-                "const TILE_H",
+                "const FUSE_WG_COLS",
+                "const FUSE_BAND_ROWS",
+                "const MAX_VARIANTS",
                 "const PI",
                 "const RULE_",
             ] {

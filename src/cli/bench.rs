@@ -19,7 +19,6 @@ use crate::constants::{
 };
 use crate::fusion::cpu_mapper::{for_each_disc_cell, fuse_stops};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
-use crate::gpu::layout::{TILE_H, TILE_W};
 use crate::gpu::{GpuContext, GpuMapper};
 use crate::ism::model_file::DEFAULT_MODEL_PATH;
 use crate::ism::{Model, Network};
@@ -246,8 +245,7 @@ pub fn run(a: Args) -> Result<()> {
         "network": network,
     });
     if let Some((adapter, stats, gpu_s, max_dp)) = &gpu {
-        let lanes = (TILE_W * TILE_H) as f64;
-        let lane_use = updates / (stats.workgroups as f64 * lanes).max(1.0);
+        let lane_use = updates / (stats.lane_steps as f64).max(1.0);
         let gpu_rate = updates / gpu_s;
         let ratio = gpu_rate / cpu_rate;
         println!(

@@ -5,26 +5,35 @@
 //! centres are inside the disc — found with the CPU reference's own test
 //! (`dx·dx + dy·dy > r·r` in f32, [`crate::fusion::cpu_mapper::fuse_stop`]), so the
 //! GPU fuses exactly the same cells whatever its compiler does with the arithmetic
-//! (fused multiply-add, reciprocal division). Then the list of tiles of
-//! [`TILE_W`] × [`TILE_H`] cells that hold at least one of those cells: the
-//! workgroups of the stop's dispatch.
+//! (fused multiply-add, reciprocal division). Then the list of bands of
+//! [`FUSE_BAND_ROWS`] rows that hold at least one of those cells: the stop's work
+//! items (one workgroup each) in its dispatch.
 
-use crate::fusion::cpu_mapper::{FusionParams, MapStop};
+use crate::fusion::cpu_mapper::MapStop;
 use crate::fusion::global_map::GlobalMap;
-use crate::gpu::layout::{pack_tile, GpuStop, HIDDEN_PAD, MAX_WORKGROUPS_PER_DIM, TILE_H, TILE_W};
+use crate::gpu::layout::{GpuStop, FUSE_BAND_ROWS, FUSE_WG_COLS, HIDDEN_PAD};
 use crate::ism::network::Network;
 
-/// A batch of stops laid out for the fusion kernel.
+/// Stops laid out for the fusion kernel: one record ("slot") per stop of a map
+/// group, in the order pushed.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Binned {
-    /// One record per stop, in log order (index = position in the batch).
+    /// One record per slot.
     pub stops: Vec<GpuStop>,
-    /// Column spans `[first, one past last]` per stop and row (see [`GpuStop::span_base`]).
+    /// Column spans `[first, one past last]` per slot and row (see [`GpuStop::span_base`]).
     pub spans: Vec<[u32; 2]>,
-    /// Concatenated per-stop tile lists, packed with [`pack_tile`].
-    pub stop_tiles: Vec<u32>,
-    /// (cell, stop) pairs inside a disc: the cell updates this batch performs.
+    /// Concatenated per-slot band lists: a band is [`FUSE_BAND_ROWS`] rows of the
+    /// slot's span table holding some disc cell, named by its first row's index in
+    /// the table (a multiple of `FUSE_BAND_ROWS`). One work item each.
+    pub bands: Vec<u32>,
+    /// Per slot: `[index of its first band in bands, band count]`.
+    pub band_ranges: Vec<[u32; 2]>,
+    /// (cell, stop) pairs inside a disc: the cell updates of one map of each slot.
     pub cell_updates: u64,
+    /// Lane steps the kernel takes over these cells: per row, the span's length
+    /// rounded up to a multiple of [`FUSE_WG_COLS`] (`cell_updates / lane_steps` is
+    /// the share of lanes doing useful work).
+    pub lane_steps: u64,
 }
 
 /// The CPU reference's disc test for one cell, split by axis: the cell with centre
@@ -112,7 +121,7 @@ pub fn row_span(
 }
 
 /// One stop's record: its pose, (cos θ, sin θ) by `f32::sin_cos` (as the CPU
-/// reference) and the sensor half of the first layer; no spans or tiles yet.
+/// reference) and the sensor half of the first layer; no spans yet.
 pub fn stop_record(net: &Network, stop: &MapStop) -> GpuStop {
     let pre_raw = net.stop_pre(&stop.sensors);
     let mut pre = [0.0f32; HIDDEN_PAD];
@@ -125,64 +134,90 @@ pub fn stop_record(net: &Network, stop: &MapStop) -> GpuStop {
         row0: 0,
         n_rows: 0,
         span_base: 0,
-        tile_base: 0,
-        n_tiles: 0,
-        groups_x: 1,
-        _pad: [0; 2],
+        map_base: 0,
     }
 }
 
-/// Lays out `stops` (fused in this order) for the fusion kernel.
-pub fn bin_stops(
-    map: &GlobalMap,
-    net: &Network,
-    params: &FusionParams,
-    stops: &[MapStop],
-) -> Binned {
-    let r = params.radius_mm;
-    let tw = TILE_W as usize;
-    let th = TILE_H as usize;
-    let mut out = Binned {
-        stops: Vec::with_capacity(stops.len()),
-        ..Binned::default()
-    };
-    for stop in stops {
+impl Binned {
+    /// Appends one slot: `stop` on `map`'s grid with local-map radius `radius_mm`,
+    /// its maps starting at `map_base` in the maps buffer.
+    pub fn push_stop(
+        &mut self,
+        map: &GlobalMap,
+        net: &Network,
+        radius_mm: f32,
+        stop: &MapStop,
+        map_base: u32,
+    ) {
+        let r = radius_mm;
         let mut rec = stop_record(net, stop);
-        rec.span_base = out.spans.len() as u32;
-        rec.tile_base = out.stop_tiles.len() as u32;
+        rec.map_base = map_base;
+        rec.span_base = self.spans.len() as u32;
+        let band_base = self.bands.len() as u32;
         let cols = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols);
         let rows = map.axis_range(stop.y_mm, r, map.origin_mm[1], map.rows);
         if let (Some(cr), Some((r0, r1))) = (cols, rows) {
             rec.row0 = r0 as u32;
             rec.n_rows = (r1 - r0 + 1) as u32;
-            // Per tile row: the union of its rows' spans (an interval: the disc is convex).
-            let mut band: Option<(usize, u32, u32)> = None;
-            let flush = |band: Option<(usize, u32, u32)>, tiles: &mut Vec<u32>| {
-                if let Some((ty, lo, hi)) = band {
-                    for tx in lo as usize / tw..=(hi as usize - 1) / tw {
-                        tiles.push(pack_tile(tx, ty));
-                    }
+            let band = FUSE_BAND_ROWS as usize;
+            let mut band_used = false;
+            for (dr, row) in (r0..=r1).enumerate() {
+                if dr % band == 0 {
+                    band_used = false;
                 }
-            };
-            for row in r0..=r1 {
                 let span = row_span(map, stop.x_mm, stop.y_mm, r, row, cr);
-                out.spans.push(span.unwrap_or([0, 0]));
+                self.spans.push(span.unwrap_or([0, 0]));
                 let Some([lo, hi]) = span else { continue };
-                out.cell_updates += u64::from(hi - lo);
-                let ty = row / th;
-                band = match band {
-                    Some((bty, blo, bhi)) if bty == ty => Some((ty, blo.min(lo), bhi.max(hi))),
-                    other => {
-                        flush(other, &mut out.stop_tiles);
-                        Some((ty, lo, hi))
-                    }
-                };
+                self.cell_updates += u64::from(hi - lo);
+                self.lane_steps += u64::from((hi - lo).div_ceil(FUSE_WG_COLS) * FUSE_WG_COLS);
+                if !band_used {
+                    band_used = true;
+                    self.bands.push((dr - dr % band) as u32);
+                }
             }
-            flush(band, &mut out.stop_tiles);
         }
-        rec.n_tiles = out.stop_tiles.len() as u32 - rec.tile_base;
-        rec.groups_x = rec.n_tiles.clamp(1, MAX_WORKGROUPS_PER_DIM);
-        out.stops.push(rec);
+        self.band_ranges
+            .push([band_base, self.bands.len() as u32 - band_base]);
+        self.stops.push(rec);
+    }
+
+    /// Appends another layout's slots after this one's (offsets fixed up).
+    pub fn append(&mut self, other: Binned) {
+        let span_off = self.spans.len() as u32;
+        let band_off = self.bands.len() as u32;
+        self.stops.extend(other.stops.into_iter().map(|mut s| {
+            s.span_base += span_off;
+            s
+        }));
+        self.band_ranges.extend(
+            other
+                .band_ranges
+                .into_iter()
+                .map(|[b, n]| [b + band_off, n]),
+        );
+        self.spans.extend(other.spans);
+        self.bands.extend(other.bands);
+        self.cell_updates += other.cell_updates;
+        self.lane_steps += other.lane_steps;
+    }
+
+    /// Slots in the layout.
+    pub fn len(&self) -> usize {
+        self.stops.len()
+    }
+
+    /// Whether it holds no slot.
+    pub fn is_empty(&self) -> bool {
+        self.stops.is_empty()
+    }
+}
+
+/// Lays out `stops` of one map (fused in this order; maps buffer base 0) for the
+/// fusion kernel.
+pub fn bin_stops(map: &GlobalMap, net: &Network, radius_mm: f32, stops: &[MapStop]) -> Binned {
+    let mut out = Binned::default();
+    for stop in stops {
+        out.push_stop(map, net, radius_mm, stop, 0);
     }
     out
 }
@@ -191,8 +226,7 @@ pub fn bin_stops(
 mod tests {
     use super::*;
     use crate::constants::{ISM_HIDDEN, ISM_INPUTS};
-    use crate::fusion::cpu_mapper::{observed_mask, PriorMode};
-    use crate::fusion::rule::FusionRule;
+    use crate::fusion::cpu_mapper::observed_mask;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -251,10 +285,9 @@ mod tests {
             (40, 40, 10.0, [0.0, 0.0], 85.0),
         ] {
             let map = GlobalMap::new(cols, rows, cell, origin);
-            let params = FusionParams::new(FusionRule::Bayes, PriorMode::None, 0.5, 1e-3, None, r);
             for stop in random_stops(&mut rng, &map, 60) {
                 let want = observed_mask(&map, r, std::slice::from_ref(&stop));
-                let b = bin_stops(&map, &zero_net(), &params, std::slice::from_ref(&stop));
+                let b = bin_stops(&map, &zero_net(), r, std::slice::from_ref(&stop));
                 let mut got = vec![false; cols * rows];
                 let st = b.stops[0];
                 for k in 0..st.n_rows as usize {
@@ -270,40 +303,37 @@ mod tests {
         }
     }
 
-    /// Every covered cell lies in one of its stop's tiles, listed once.
+    /// Every row holding a disc cell lies in exactly one of its stop's bands, and
+    /// no band is empty.
     #[test]
-    fn stop_tiles_cover_discs_once() {
+    fn bands_cover_discs_once() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let map = GlobalMap::new(150, 90, 1.0, [0.0, 0.0]);
-        let params = FusionParams::new(FusionRule::Bayes, PriorMode::None, 0.5, 1e-3, None, 40.0);
         let stops = random_stops(&mut rng, &map, 40);
-        let b = bin_stops(&map, &zero_net(), &params, &stops);
+        let b = bin_stops(&map, &zero_net(), 40.0, &stops);
+        let band = FUSE_BAND_ROWS as usize;
         for (si, stop) in stops.iter().enumerate() {
             let rec = b.stops[si];
-            let tiles =
-                &b.stop_tiles[rec.tile_base as usize..(rec.tile_base + rec.n_tiles) as usize];
-            let mut sorted = tiles.to_vec();
-            sorted.sort_unstable();
-            sorted.dedup();
-            assert_eq!(sorted.len(), tiles.len(), "stop {si}: a tile listed twice");
+            let [base, n] = b.band_ranges[si];
+            let bands = &b.bands[base as usize..(base + n) as usize];
             let mask = observed_mask(&map, 40.0, std::slice::from_ref(stop));
-            let mut needed: Vec<u32> = mask
+            let mut rows_needed: Vec<usize> = mask
                 .iter()
                 .enumerate()
                 .filter(|(_, &m)| m)
-                .map(|(i, _)| {
-                    pack_tile(
-                        (i % map.cols) / TILE_W as usize,
-                        (i / map.cols) / TILE_H as usize,
-                    )
-                })
+                .map(|(i, _)| i / map.cols - rec.row0 as usize)
                 .collect();
-            needed.sort_unstable();
-            needed.dedup();
-            assert_eq!(
-                sorted, needed,
-                "stop {si}: tiles differ from the covered ones"
-            );
+            rows_needed.dedup();
+            let mut covered: Vec<usize> = Vec::new();
+            for &first in bands {
+                assert_eq!(first as usize % band, 0, "stop {si}: band not aligned");
+                let rows: Vec<usize> = (first as usize..(first as usize + band))
+                    .filter(|dr| rows_needed.contains(dr))
+                    .collect();
+                assert!(!rows.is_empty(), "stop {si}: empty band {first}");
+                covered.extend(rows);
+            }
+            assert_eq!(covered, rows_needed, "stop {si}: rows covered differ");
         }
     }
 }

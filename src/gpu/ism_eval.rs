@@ -109,8 +109,7 @@ impl GpuIsm {
                 &self.module,
                 &self.pipeline_layout,
                 net,
-                0,
-                false,
+                &[],
             )?;
             self.pipelines.clear(); // keep one network's pipeline
             self.pipelines.insert(key.clone(), p);

@@ -20,12 +20,16 @@ use crate::constants::{ISM_HIDDEN, N_SENSORS};
 use crate::fusion::rule::FusionRule;
 use crate::ism::network::Network;
 
-/// Tile (= workgroup) width of the fusion kernel, cells. 8 × 8 measured fastest on
-/// lavapipe (CPU-s per 1000-stop map: 8×8 0.72, 16×8 0.74, 16×16 0.81, 32×8 0.81,
-/// 8×4 0.93, 4×4 1.34): smaller tiles hug the disc, smaller workgroups cost more.
-pub const TILE_W: u32 = 8;
-/// Tile (= workgroup) height of the fusion kernel, cells.
-pub const TILE_H: u32 = 8;
+/// Invocations along a map row in a fusion workgroup: they step along the row's
+/// span of disc cells `FUSE_WG_COLS` columns at a time (the lane width of a 256-bit
+/// CPU; a multiple of it on GPUs, with [`fuse_wg_rows`] rows).
+pub const FUSE_WG_COLS: u32 = 8;
+/// Map rows per work item of the fusion kernel (a band of one stop's disc). On
+/// lavapipe, CPU-s per 1000-stop map with one row of 8 invocations per workgroup:
+/// bands of 4 rows 0.383, 8 rows 0.347, 16 rows 0.353 (the per-workgroup start-up
+/// of llvmpipe against fewer, longer items); tiles of 8 × 8 cells, one workgroup
+/// each as in issue 6's kernel, took 0.578.
+pub const FUSE_BAND_ROWS: u32 = 8;
 /// Workgroup size of the network-evaluation kernel, invocations.
 pub const EVAL_WORKGROUP: u32 = 64;
 /// Hidden units padded to a multiple of 4 (vec4 groups in uniform buffers).
@@ -34,10 +38,14 @@ pub const HIDDEN_PAD: usize = ISM_HIDDEN.div_ceil(4) * 4;
 pub const HIDDEN_VEC4: usize = HIDDEN_PAD / 4;
 /// Most workgroups a dispatch may have along one dimension (WebGPU's default limit).
 pub const MAX_WORKGROUPS_PER_DIM: u32 = 65_535;
-/// Largest tile index along one axis (tiles are packed as x | y << 16).
-pub const MAX_TILES_PER_AXIS: usize = 1 << 16;
 
-/// Per-map constants of the kernels (uniform buffer).
+/// Most maps one network evaluation updates in the fusion kernel (variants of one
+/// map group: rules, priors, belief clamps on the same grid and stops). Groups with
+/// more are split.
+pub const MAX_VARIANTS: usize = 8;
+
+/// Per-batch constants of the kernels (uniform buffer): the grid every map of the
+/// batch shares, and the network kernel's item counts.
 ///
 /// WGSL twin: `struct FuseParams` in `shaders/layout.wgsl`.
 #[repr(C)]
@@ -57,11 +65,24 @@ pub struct FuseParams {
     pub groups_x: u32,
     /// Work items of the current dispatch (network kernel: points).
     pub n_items: u32,
+    /// Cells of one map (`cols · rows`): the stride between a group's variant maps
+    /// in the maps buffer.
+    pub map_cells: u32,
+    pub _pad: [u32; 3],
+}
+
+/// One fusion variant's numeric constants (a uniform array of [`MAX_VARIANTS`]); its
+/// rule and whether it clamps are pipeline constants.
+///
+/// WGSL twin: `struct VariantParams`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct VariantParams {
     /// Input clamp ε: outputs are clamped to [ε, 1 − ε].
     pub eps: f32,
     /// J(p0) subtracted from each update (0 for the plain rule).
     pub j_prior: f32,
-    /// Belief clamp, lower J-sum bound (used only by pipelines built with the clamp).
+    /// Belief clamp, lower J-sum bound (used only by variants built with the clamp).
     pub clamp_lo: f32,
     /// Belief clamp, upper J-sum bound.
     pub clamp_hi: f32,
@@ -70,8 +91,9 @@ pub struct FuseParams {
     pub _pad: [f32; 3],
 }
 
-/// One stop as the kernels see it: a uniform block per dispatch in the fusion kernel
-/// (bound with a dynamic offset), an array element in the network kernel.
+/// One stop of one map group as the kernels see it: an element of the slot array
+/// of a submit in the fusion kernel (one slot per (group, stop)), of the stop array
+/// in the network kernel.
 ///
 /// WGSL twin: `struct GpuStop`.
 #[repr(C)]
@@ -89,13 +111,25 @@ pub struct GpuStop {
     pub n_rows: u32,
     /// Index of row `row0`'s span in the span buffer.
     pub span_base: u32,
-    /// Index of this stop's first tile in the tile buffer.
-    pub tile_base: u32,
-    /// Tiles (workgroups) this stop's disc covers.
-    pub n_tiles: u32,
-    /// Workgroups along x of this stop's dispatch (the rest go along y).
+    /// Index in the maps buffer of cell (0, 0) of the group's first map; variant v's
+    /// map starts [`FuseParams::map_cells`] · v further on.
+    pub map_base: u32,
+}
+
+/// One dispatch of the fusion kernel (a uniform block bound at a dynamic offset):
+/// which work items it runs.
+///
+/// WGSL twin: `struct GpuDispatch`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuDispatch {
+    /// Index of the dispatch's first work item in the work buffer.
+    pub work_base: u32,
+    /// Work items (= workgroups) of the dispatch.
+    pub n_work: u32,
+    /// Workgroups along x (the rest go along y).
     pub groups_x: u32,
-    pub _pad: [u32; 2],
+    pub _pad: u32,
 }
 
 impl GpuStop {
@@ -118,21 +152,14 @@ pub struct EvalPoint {
     pub _pad: u32,
 }
 
-/// Packs a tile's (x, y) index for the tile buffer.
-#[inline]
-pub fn pack_tile(tx: usize, ty: usize) -> u32 {
-    debug_assert!(tx < MAX_TILES_PER_AXIS && ty < MAX_TILES_PER_AXIS);
-    (tx as u32) | ((ty as u32) << 16)
-}
-
 /// The kernels in `shaders/`, one WGSL file each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kernel {
     /// `shaders/ism_eval.wgsl`: the network at given world points of given stops.
     /// CPU twin: [`crate::fusion::cpu_mapper::to_robot_frame`] + [`Network::eval_cell`].
     IsmEval,
-    /// `shaders/fuse.wgsl`: the rotated fusion of one stop into the global map.
-    /// CPU twin: [`crate::fusion::cpu_mapper::fuse_stop`].
+    /// `shaders/fuse.wgsl`: the rotated fusion of stop k of every map group of a
+    /// batch into its maps. CPU twin: [`crate::fusion::cpu_mapper::fuse_stops_multi`].
     Fuse,
 }
 
@@ -174,10 +201,71 @@ pub const SHARED_SOURCES: [(&str, &str); 3] = [
 /// Names of the pipeline-overridable constants (WGSL `override`) other than the
 /// network's weights ([`network_overrides`]).
 pub mod overrides {
-    /// `u32`: the fusion rule's id ([`crate::fusion::FusionRule::id`]).
-    pub const RULE: &str = "RULE";
-    /// `bool`: apply the belief clamp after each update.
-    pub const BELIEF_CLAMP: &str = "BELIEF_CLAMP";
+    /// `u32`: variants (maps) per group in this fusion pipeline, 1..=MAX_VARIANTS.
+    pub const N_VARIANTS: &str = "N_VARIANTS";
+    /// `u32`: invocations along y of a fusion workgroup; they share out the rows
+    /// of a band ([`super::fuse_wg_rows`]).
+    pub const FUSE_WG_ROWS: &str = "FUSE_WG_ROWS";
+
+    /// `u32`: variant `v`'s fusion rule id ([`crate::fusion::FusionRule::id`]).
+    pub fn rule(v: usize) -> String {
+        format!("RULE_{v}")
+    }
+
+    /// `bool`: whether variant `v` clamps its J-sum after each update.
+    pub fn clamp(v: usize) -> String {
+        format!("CLAMP_{v}")
+    }
+}
+
+/// Invocations along y of a fusion workgroup on an adapter of this type: on a GPU
+/// one per row of a band ([`FUSE_BAND_ROWS`], 64 invocations); on a CPU adapter
+/// (lavapipe) one row of [`FUSE_WG_COLS`] invocations (one SIMD vector) that loops
+/// over the band's rows, so the stop record, gathered lane by lane there, is read
+/// once per item (0.347 CPU-s per map against 0.396 with 8 rows of invocations).
+pub fn fuse_wg_rows(cpu_adapter: bool) -> u32 {
+    if cpu_adapter {
+        1
+    } else {
+        FUSE_BAND_ROWS
+    }
+}
+
+/// The fusion kernel's per-variant update, generated unrolled over
+/// [`MAX_VARIANTS`] with each variant's rule and clamp as overrides (the branches
+/// fold away when the pipeline is built): `fuse_variants(i, p)` updates cell `i` of
+/// the group's first map and the same cell of each further variant's map.
+pub fn variants_wgsl() -> String {
+    let mut s = String::from(
+        "// Generated by src/gpu/layout.rs (variants_wgsl): one network output updates\n\
+         // every variant map of a group (CPU twin: cpu_mapper::fuse_stops_multi).\n",
+    );
+    s.push_str(&format!("override {}: u32 = 1u;\n", overrides::N_VARIANTS));
+    for v in 0..MAX_VARIANTS {
+        s.push_str(&format!(
+            "override {}: u32 = 0u;\noverride {}: bool = false;\n",
+            overrides::rule(v),
+            overrides::clamp(v)
+        ));
+    }
+    s.push_str("\nfn fuse_variants(i: u32, p: f32) {\n");
+    for v in 0..MAX_VARIANTS {
+        let body = format!(
+            "let j{v} = i + {v}u * params.map_cells;\n        maps[j{v}] = fuse_update({}, {}, variants[{v}], maps[j{v}], p);",
+            overrides::rule(v),
+            overrides::clamp(v)
+        );
+        if v == 0 {
+            s.push_str(&format!("    {{\n        {body}\n    }}\n"));
+        } else {
+            s.push_str(&format!(
+                "    if ({} > {v}u) {{\n        {body}\n    }}\n",
+                overrides::N_VARIANTS
+            ));
+        }
+    }
+    s.push_str("}\n");
+    s
 }
 
 /// Override name of w1[j][k] (k ≥ 8: the position inputs only).
@@ -261,9 +349,10 @@ pub fn prelude() -> String {
          const ISM_HIDDEN: u32 = {ISM_HIDDEN}u;\n\
          const HIDDEN_PAD: u32 = {HIDDEN_PAD}u;\n\
          const HIDDEN_VEC4: u32 = {HIDDEN_VEC4}u;\n\
-         const TILE_W: u32 = {TILE_W}u;\n\
-         const TILE_H: u32 = {TILE_H}u;\n\
+         const FUSE_WG_COLS: u32 = {FUSE_WG_COLS}u;\n\
+         const FUSE_BAND_ROWS: u32 = {FUSE_BAND_ROWS}u;\n\
          const EVAL_WORKGROUP: u32 = {EVAL_WORKGROUP}u;\n\
+         const MAX_VARIANTS: u32 = {MAX_VARIANTS}u;\n\
          const PI: f32 = {pi:?};\n\
          {rules}",
         pi = std::f32::consts::PI,
@@ -278,6 +367,9 @@ pub fn kernel_parts(kernel: Kernel) -> Vec<(String, String)> {
         parts.push((format!("shaders/{name}"), src.to_string()));
     }
     parts.push(("src/gpu/layout.rs (network)".to_string(), network_wgsl()));
+    if kernel == Kernel::Fuse {
+        parts.push(("src/gpu/layout.rs (variants)".to_string(), variants_wgsl()));
+    }
     parts.push((
         format!("shaders/{}", kernel.file_name()),
         kernel.body().to_string(),

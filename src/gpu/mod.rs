@@ -2,10 +2,12 @@
 //!
 //! - [`context`]: [`GpuContext`], the adapter (from `WGPU_BACKEND` /
 //!   `WGPU_ADAPTER_NAME`), device and queue, built once.
-//! - [`mapper`]: [`GpuMapper`], fusing stops into a [`crate::fusion::GlobalMap`] with
-//!   `shaders/fuse.wgsl` (one dispatch per stop, in log order, over the 8 × 8-cell
-//!   tiles its disc covers; the J-sums in a storage buffer); twin of
-//!   [`crate::fusion::cpu_mapper::fuse_stops`], same cells, same J-sums to rounding.
+//! - [`mapper`]: [`GpuMapper`], fusing stops into [`crate::fusion::GlobalMap`]s with
+//!   `shaders/fuse.wgsl`: groups of maps sharing stops and grid updated from one
+//!   network evaluation, many groups per batch, one dispatch per stop index for a
+//!   whole batch (in log order, over the 8 × 8-cell tiles each disc covers; the
+//!   J-sums in a storage buffer); twin of [`crate::fusion::cpu_mapper::fuse_stops`]
+//!   per map, same cells, same J-sums to rounding.
 //! - [`ism_eval`]: [`GpuIsm`], the network alone (`shaders/ism_eval.wgsl`).
 //! - [`layout`]: the `#[repr(C)]` structs and constants shared with the WGSL (no wgpu).
 //! - [`binning`]: CPU-side preparation of a batch: per-stop network half, disc spans
@@ -36,4 +38,4 @@ pub mod mapper;
 
 pub use context::{adapter_available, GpuContext};
 pub use ism_eval::GpuIsm;
-pub use mapper::{FuseStats, GpuMapper};
+pub use mapper::{FuseGroup, FuseStats, GpuMapper};
