@@ -1,10 +1,17 @@
-//! `gridfuse bench`: the paper's mapping workload on the GPU and on the CPU reference
-//! path, in one process; cell updates per second for each, their ratio, the adapter.
+//! `gridfuse bench`: the paper's mapping workload on the GPU, on all CPU cores and on
+//! the single-threaded CPU reference, in one process; maps and cell updates per
+//! second for each, the adapter.
 //!
-//! A cell update is one (cell, stop) pair with the cell centre inside the stop's disc.
-//! Each path is warmed up (the GPU driver compiles its kernel on first use), then
-//! timed `--runs` times on a fresh map; the best run counts. The GPU time is the
-//! whole `GpuMapper::fuse` call: binning on the CPU, upload, kernel, read-back.
+//! A cell update is one (cell, stop) pair with the cell centre inside the stop's disc,
+//! counted once per map updated. `--batch B` maps B runs (seeded random stops, seed
+//! S + i for run i) at once: the GPU fuses them as batches, stop k of every map in
+//! one dispatch; the GPU is also timed one map at a time (as `map` and `fuse` do for
+//! a single run), the parallel CPU on the first `--cpu-maps` runs and the reference
+//! on the first. `--fusion all` makes every run a group of the five maps of
+//! `map --fusion all` from one network evaluation per (cell, stop). Each path is
+//! warmed up (the GPU driver compiles its kernel on first use), then timed `--runs`
+//! times on fresh maps; the best run counts. The GPU time is the whole fusion call:
+//! layout on the CPU, upload, kernels, read-back.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -17,17 +24,17 @@ use rand_distr::{Distribution, Normal};
 use crate::constants::{
     FUSION_EPS, IR_MAX, ISM_HIDDEN, ISM_INPUTS, ISM_RADIUS_MM, MAP_CELLS, N_SENSORS,
 };
-use crate::fusion::cpu_mapper::{for_each_disc_cell, fuse_stops};
-use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
-use crate::gpu::{GpuContext, GpuMapper};
+use crate::fusion::cpu_mapper::{for_each_disc_cell, fuse_groups, fuse_groups_ref};
+use crate::fusion::{FuseGroup, FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
+use crate::gpu::{FuseStats, GpuContext, GpuMapper};
 use crate::ism::model_file::DEFAULT_MODEL_PATH;
 use crate::ism::{Model, Network};
 use crate::{Error, Result};
 
-/// Benchmark the GPU mapper against the CPU reference on the paper's workload.
+/// Benchmark the GPU mapper against the CPU on the paper's workload.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Stops (local maps) to fuse.
+    /// Stops (local maps) to fuse per run.
     #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
     pub stops: usize,
     /// Cell size, mm.
@@ -36,28 +43,40 @@ pub struct Args {
     /// Map size in cells, COLSxROWS.
     #[arg(long, default_value = "800x800", value_parser = parse_size)]
     pub size: (usize, usize),
-    /// Timed runs per path (after one warm-up); the best counts.
-    #[arg(long, default_value_t = 3)]
-    pub runs: usize,
+    /// Runs (maps, or groups of maps with --fusion all) fused together.
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Runs the parallel CPU path maps (the first ones; default min(batch, 4)).
+    #[arg(long)]
+    pub cpu_maps: Option<usize>,
+    /// Runs the GPU maps one at a time (the first ones; default min(batch, 10)).
+    #[arg(long)]
+    pub single_maps: Option<usize>,
+    /// Timed runs per path (after one warm-up); the best counts (default 3, 1 with --batch > 1).
+    #[arg(long)]
+    pub runs: Option<usize>,
     /// Seed of the random stops (and of the random network when no model is found).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Fusion rule.
+    /// Fusion rule, or all (the five maps of `map --fusion all`, one network evaluation).
     #[arg(long, default_value = "bayes")]
-    pub fusion: FusionRule,
+    pub fusion: String,
     /// Model file (default: the shipped model, fixtures/ism_12_10_1.json).
     #[arg(long, conflicts_with = "random_network")]
     pub model: Option<PathBuf>,
     /// Use a seeded random network with N(0, 2²) weights instead of a model.
     #[arg(long)]
     pub random_network: bool,
+    /// GPU memory a batch may take, MB (larger batches are split).
+    #[arg(long)]
+    pub max_gpu_mb: Option<u64>,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
     /// Name the adapter on stderr as it opens.
     #[arg(long)]
     pub verbose: bool,
-    /// Fail when no GPU adapter exists (default: benchmark the CPU path alone, GPU fields null).
+    /// Fail when no GPU adapter exists (default: benchmark the CPU paths alone, GPU fields null).
     #[arg(long)]
     pub require_gpu: bool,
 }
@@ -118,22 +137,81 @@ pub fn random_stops(seed: u64, n: usize, w_mm: f32, h_mm: f32) -> Vec<MapStop> {
         .collect()
 }
 
-/// Best wall time of `runs` calls of `f` on fresh copies of `start`, seconds, and the
-/// last map made.
-fn best_of(
+/// Best wall time of `runs` calls of `f` on fresh copies of `start` (one vector of
+/// maps per run), seconds, with the last maps made and the last `f` result.
+fn best_of<T>(
     runs: usize,
-    start: &GlobalMap,
-    mut f: impl FnMut(&mut GlobalMap) -> Result<()>,
-) -> Result<(f64, GlobalMap)> {
+    start: &[Vec<GlobalMap>],
+    mut f: impl FnMut(&mut [Vec<GlobalMap>]) -> Result<T>,
+) -> Result<(f64, Vec<Vec<GlobalMap>>, T)> {
     let mut best = f64::INFINITY;
-    let mut map = start.clone();
+    let mut last = None;
     for _ in 0..runs.max(1) {
-        map = start.clone();
+        let mut maps = start.to_vec();
         let t = Instant::now();
-        f(&mut map)?;
+        let r = f(&mut maps)?;
         best = best.min(t.elapsed().as_secs_f64());
+        last = Some((maps, r));
     }
-    Ok((best, map))
+    let (maps, r) = last.expect("at least one run");
+    Ok((best, maps, r))
+}
+
+/// Map groups over `maps[i]` (one per run) with `params` and run i's stops.
+fn groups<'a>(
+    maps: &'a mut [Vec<GlobalMap>],
+    params: &'a [FusionParams],
+    stops: &'a [Vec<MapStop>],
+) -> Vec<FuseGroup<'a>> {
+    maps.iter_mut()
+        .zip(stops)
+        .map(|(m, s)| FuseGroup {
+            maps: m,
+            params,
+            stops: s,
+        })
+        .collect()
+}
+
+/// The largest |Δp| between two sets of maps (same shapes), rule by variant.
+fn max_dp(a: &[Vec<GlobalMap>], b: &[Vec<GlobalMap>], params: &[FusionParams]) -> f32 {
+    let mut max = 0.0f32;
+    for (ma, mb) in a.iter().zip(b) {
+        for ((x, y), p) in ma.iter().zip(mb).zip(params) {
+            let (px, py) = (x.probabilities(p.rule), y.probabilities(p.rule));
+            for (u, v) in px.iter().zip(&py) {
+                max = max.max((u - v).abs());
+            }
+        }
+    }
+    max
+}
+
+/// One timed path: seconds, runs and maps fused, cell updates.
+struct Timed {
+    secs: f64,
+    runs: usize,
+    maps: usize,
+    updates: f64,
+}
+
+impl Timed {
+    fn maps_per_s(&self) -> f64 {
+        self.maps as f64 / self.secs
+    }
+    fn updates_per_s(&self) -> f64 {
+        self.updates / self.secs
+    }
+    fn line(&self, what: &str, extra: &str) -> String {
+        format!(
+            "{what:<25} {:>8.3} s  {:>7.2} maps/s  {:.3e} cell updates/s  ({} runs, {} maps{extra})",
+            self.secs,
+            self.maps_per_s(),
+            self.updates_per_s(),
+            self.runs,
+            self.maps
+        )
+    }
 }
 
 /// Runs the benchmark.
@@ -148,6 +226,10 @@ pub fn run(a: Args) -> Result<()> {
     if a.stops == 0 {
         return Err(Error::Usage("--stops 0: nothing to measure".into()));
     }
+    if a.batch == 0 {
+        return Err(Error::Usage("--batch 0: nothing to measure".into()));
+    }
+    let runs = a.runs.unwrap_or(if a.batch > 1 { 1 } else { 3 }).max(1);
     let (cols, rows) = a.size;
     let (net, p0, radius_mm, network) = if a.random_network {
         (
@@ -164,57 +246,125 @@ pub fn run(a: Args) -> Result<()> {
         };
         (m.network, m.prior, m.radius_mm, name)
     };
-    let rule = a.fusion;
-    let params = FusionParams::new(rule, PriorMode::Model, p0, FUSION_EPS, None, radius_mm);
-    let (w_mm, h_mm) = (cols as f32 * a.cell_mm, rows as f32 * a.cell_mm);
-    let stops = random_stops(a.seed, a.stops, w_mm, h_mm);
-    let start = GlobalMap::new(cols, rows, a.cell_mm, [0.0, 0.0]);
-
-    // The CPU reference first: it is the baseline and needs no adapter.
-    let updates = stops
+    let variants: Vec<(FusionRule, PriorMode)> = if a.fusion == "all" {
+        let mut v: Vec<_> = FusionRule::all(2.0)
+            .into_iter()
+            .map(|r| (r, PriorMode::Model))
+            .collect();
+        v.push((FusionRule::Bayes, PriorMode::None));
+        v
+    } else {
+        vec![(a.fusion.parse::<FusionRule>().map_err(Error::Usage)?, PriorMode::Model)]
+    };
+    let params: Vec<FusionParams> = variants
         .iter()
-        .map(|st| {
+        .map(|&(r, p)| FusionParams::new(r, p, p0, FUSION_EPS, None, radius_mm))
+        .collect();
+    let nv = params.len();
+    let (w_mm, h_mm) = (cols as f32 * a.cell_mm, rows as f32 * a.cell_mm);
+    let stops: Vec<Vec<MapStop>> = (0..a.batch)
+        .map(|i| random_stops(a.seed.wrapping_add(i as u64), a.stops, w_mm, h_mm))
+        .collect();
+    let template = GlobalMap::new(cols, rows, a.cell_mm, [0.0, 0.0]);
+    // Cell updates of one map of each run.
+    let run_updates: Vec<f64> = stops
+        .iter()
+        .map(|ss| {
             let mut n = 0u64;
-            for_each_disc_cell(&start, st, radius_mm, |_, _, _| n += 1);
-            n
+            for st in ss {
+                for_each_disc_cell(&template, st, radius_mm, |_, _, _| n += 1);
+            }
+            n as f64
         })
-        .sum::<u64>() as f64;
-    let warm = &stops[..stops.len().min(50)];
-    fuse_stops(&mut start.clone(), &net, &params, warm);
-    let (cpu_s, cpu_map) = best_of(a.runs, &start, |m| {
-        fuse_stops(m, &net, &params, &stops);
+        .collect();
+    let updates_of = |n_runs: usize| run_updates[..n_runs].iter().sum::<f64>() * nv as f64;
+    let start = |n_runs: usize| vec![vec![template.clone(); nv]; n_runs];
+    let warm: Vec<Vec<MapStop>> = vec![stops[0][..stops[0].len().min(50)].to_vec()];
+
+    // The CPU reference on the first run: the baseline, needs no adapter.
+    fuse_groups_ref(&net, &mut groups(&mut start(1), &params, &warm));
+    let (ref_s, ref_maps, ()) = best_of(runs, &start(1), |m| {
+        fuse_groups_ref(&net, &mut groups(m, &params, &stops[..1]));
         Ok(())
     })?;
-    let cpu_rate = updates / cpu_s;
+    let cpu_ref = Timed {
+        secs: ref_s,
+        runs: 1,
+        maps: nv,
+        updates: updates_of(1),
+    };
+    // The parallel CPU on the first runs.
+    let n_cpu = a.cpu_maps.unwrap_or(a.batch.min(4)).clamp(1, a.batch);
+    fuse_groups(&net, &mut groups(&mut start(1), &params, &warm));
+    let (cpu_s, cpu_maps, ()) = best_of(runs, &start(n_cpu), |m| {
+        fuse_groups(&net, &mut groups(m, &params, &stops[..n_cpu]));
+        Ok(())
+    })?;
+    let cpu = Timed {
+        secs: cpu_s,
+        runs: n_cpu,
+        maps: n_cpu * nv,
+        updates: updates_of(n_cpu),
+    };
+    let cpu_equal = cpu_maps[0]
+        .iter()
+        .zip(&ref_maps[0])
+        .all(|(x, y)| x.sum == y.sum);
 
     // Then the GPU, when an adapter exists (`--require-gpu` makes its absence an error).
     let gpu = match GpuContext::new(a.verbose) {
         Ok(ctx) => {
             let adapter = ctx.adapter_description();
             let mut gpu = GpuMapper::new(&ctx)?;
-            // Warm-up: the driver compiles the kernel, the buffers grow to size.
-            let stats = gpu.fuse(&mut start.clone(), &net, &params, &stops)?;
-            let (gpu_s, gpu_map) = best_of(a.runs, &start, |m| {
-                gpu.fuse(m, &net, &params, &stops).map(|_| ())
+            if let Some(mb) = a.max_gpu_mb {
+                gpu.max_gpu_bytes = mb.saturating_mul(1 << 20);
+            }
+            // Warm-up: the driver compiles the kernel, the buffers grow.
+            gpu.fuse_groups(&net, &mut groups(&mut start(1), &params, &warm))?;
+            let (b_s, b_maps, stats) = best_of(runs, &start(a.batch), |m| {
+                gpu.fuse_groups(&net, &mut groups(m, &params, &stops))
             })?;
-            let (pg, pc) = (gpu_map.probabilities(rule), cpu_map.probabilities(rule));
-            let max_dp = pg
-                .iter()
-                .zip(&pc)
-                .map(|(g, c)| (g - c).abs())
-                .fold(0.0f32, f32::max);
-            Some((adapter, stats, gpu_s, max_dp))
+            let batched = Timed {
+                secs: b_s,
+                runs: a.batch,
+                maps: a.batch * nv,
+                updates: updates_of(a.batch),
+            };
+            let n_single = a.single_maps.unwrap_or(a.batch.min(10)).clamp(1, a.batch);
+            let single = if a.batch == 1 {
+                None
+            } else {
+                let (s_s, _, ()) = best_of(runs, &start(n_single), |m| {
+                    for (i, mi) in m.iter_mut().enumerate() {
+                        gpu.fuse_groups(&net, &mut groups(std::slice::from_mut(mi), &params, &stops[i..=i]))?;
+                    }
+                    Ok(())
+                })?;
+                Some(Timed {
+                    secs: s_s,
+                    runs: n_single,
+                    maps: n_single * nv,
+                    updates: updates_of(n_single),
+                })
+            };
+            let dp = max_dp(&b_maps[..n_cpu], &cpu_maps, &params);
+            Some((adapter, stats, batched, single, dp))
         }
         Err(e) if a.require_gpu => return Err(e),
         Err(e) => {
-            eprintln!("gridfuse: notice: {e}; benchmarking the CPU path only");
+            eprintln!("gridfuse: notice: {e}; benchmarking the CPU paths only");
             None
         }
     };
 
+    let rule_name = if a.fusion == "all" {
+        "all (bayes, pim-tan, pim-odds, pim-power, bayes-plain-prior; one network evaluation)".to_string()
+    } else {
+        params[0].rule.name().to_string()
+    };
     println!(
-        "gridfuse bench: {} stops, R = {radius_mm} mm, {cols}×{rows} cells of {} mm, rule {rule}",
-        a.stops, a.cell_mm
+        "gridfuse bench: {} run(s) × {nv} map(s), {} stops, R = {radius_mm} mm, {cols}×{rows} cells of {} mm, rule {rule_name}",
+        a.batch, a.stops, a.cell_mm
     );
     println!("network:   {network}");
     println!(
@@ -222,49 +372,95 @@ pub fn run(a: Args) -> Result<()> {
         gpu.as_ref().map_or("none (CPU only)", |g| g.0.as_str())
     );
     println!(
-        "workload:  {:.0} cell updates ({:.1} per stop), best of {} runs",
-        updates,
-        updates / a.stops.max(1) as f64,
-        a.runs.max(1)
+        "workload:  {:.0} cell updates per map ({:.1} per stop), best of {runs} timed run(s) per path",
+        run_updates[0],
+        run_updates[0] / a.stops as f64
     );
+    let threads = rayon::current_num_threads();
     let mut j = serde_json::json!({
+        "gpu_maps_per_s": null,
         "gpu_cell_updates_per_s": null,
-        "cpu_cell_updates_per_s": cpu_rate,
-        "ratio": null,
+        "single_map_gpu_maps_per_s": null,
+        "single_map_gpu_cell_updates_per_s": null,
+        "cpu_maps_per_s": cpu.maps_per_s(),
+        "cpu_cell_updates_per_s": cpu.updates_per_s(),
+        "cpu_threads": threads,
+        "cpu_maps": cpu.maps,
+        "cpu_s": cpu.secs,
+        "cpu_ref_cell_updates_per_s": cpu_ref.updates_per_s(),
+        "cpu_ref_s": cpu_ref.secs,
+        "cpu_speedup_vs_ref": cpu.updates_per_s() / cpu_ref.updates_per_s(),
+        "cpu_equals_ref": cpu_equal,
         "adapter": null,
         "gpu_s": null,
-        "cpu_s": cpu_s,
-        "cell_updates": updates as u64,
+        "batch": a.batch,
+        "maps": a.batch * nv,
+        "variants": nv,
+        "cell_updates_per_map": run_updates[0],
         "stops": a.stops,
         "size": [cols, rows],
         "cell_mm": a.cell_mm,
         "radius_mm": radius_mm,
-        "rule": rule.name(),
-        "runs": a.runs.max(1),
+        "rule": if a.fusion == "all" { "all".to_string() } else { params[0].rule.name().to_string() },
+        "runs": runs,
         "seed": a.seed,
         "network": network,
     });
-    if let Some((adapter, stats, gpu_s, max_dp)) = &gpu {
-        let lane_use = updates / (stats.lane_steps as f64).max(1.0);
-        let gpu_rate = updates / gpu_s;
-        let ratio = gpu_rate / cpu_rate;
+    if let Some((adapter, stats, batched, single, dp)) = &gpu {
+        let stats: &FuseStats = stats;
+        let lane_use = stats.network_evals as f64 / (stats.lane_steps as f64).max(1.0);
         println!(
-            "GPU:       {gpu_s:.3} s  {gpu_rate:.3e} cell updates/s ({} dispatches, {} workgroups, {:.0}% of lanes busy)",
-            stats.dispatches,
-            stats.workgroups,
-            100.0 * lane_use
+            "{}",
+            batched.line(
+                &format!("GPU, batch of {}:", a.batch),
+                &format!(
+                    "; {} dispatches, {} workgroups, {} batch(es), {:.0}% of lanes busy",
+                    stats.dispatches,
+                    stats.workgroups,
+                    stats.batches,
+                    100.0 * lane_use
+                )
+            )
         );
-        println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
-        println!("ratio:     {ratio:.2}× (GPU / CPU); max |Δp| GPU vs CPU {max_dp:.2e}");
-        j["gpu_cell_updates_per_s"] = gpu_rate.into();
-        j["ratio"] = ratio.into();
+        if let Some(s) = single {
+            println!("{}", s.line("GPU, one at a time:", ""));
+        }
+        j["gpu_maps_per_s"] = batched.maps_per_s().into();
+        j["gpu_cell_updates_per_s"] = batched.updates_per_s().into();
+        j["gpu_s"] = batched.secs.into();
+        let s = single.as_ref().unwrap_or(batched);
+        j["single_map_gpu_maps_per_s"] = s.maps_per_s().into();
+        j["single_map_gpu_cell_updates_per_s"] = s.updates_per_s().into();
+        j["single_map_gpu_s"] = s.secs.into();
+        j["single_maps"] = s.maps.into();
         j["adapter"] = adapter.clone().into();
-        j["gpu_s"] = (*gpu_s).into();
+        j["dispatches"] = stats.dispatches.into();
+        j["gpu_batches"] = stats.batches.into();
         j["lane_use"] = lane_use.into();
-        j["max_abs_dp"] = (*max_dp as f64).into();
-    } else {
-        println!("CPU:       {cpu_s:.3} s  {cpu_rate:.3e} cell updates/s (fusion::cpu_mapper::fuse_stops, 1 thread)");
+        j["max_abs_dp"] = (*dp as f64).into();
     }
+    println!(
+        "{}",
+        cpu.line(&format!("CPU, {threads} threads:"), "; fusion::cpu_mapper::fuse_groups")
+    );
+    println!(
+        "{}",
+        cpu_ref.line("CPU reference, 1 thread:", "; fusion::cpu_mapper::fuse_stops_multi")
+    );
+    let mut tail = format!(
+        "CPU {threads} threads / reference: {:.2}× ({}bit for bit equal)",
+        cpu.updates_per_s() / cpu_ref.updates_per_s(),
+        if cpu_equal { "" } else { "NOT " }
+    );
+    if let Some((_, _, batched, single, dp)) = &gpu {
+        let s = single.as_ref().unwrap_or(batched);
+        tail.push_str(&format!(
+            "; GPU batch / one at a time: {:.2}×; GPU batch / CPU: {:.2}×; max |Δp| GPU vs CPU {dp:.2e}",
+            batched.updates_per_s() / s.updates_per_s(),
+            batched.updates_per_s() / cpu.updates_per_s()
+        ));
+    }
+    println!("{tail}");
     if a.json {
         println!("{j}");
     }

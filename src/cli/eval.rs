@@ -56,7 +56,7 @@ pub struct Args {
     /// Rules to map with (comma-separated; default all four).
     #[arg(long, default_value = "bayes,pim-tan,pim-odds,pim-power")]
     pub rules: String,
-    /// gpu, cpu, or auto.
+    /// gpu, cpu (all cores), cpu-ref (the single-threaded reference), or auto.
     #[arg(long, default_value = "auto")]
     pub backend: BackendChoice,
     /// Also write eval.json and eval.md into this folder (atomically).

@@ -55,7 +55,8 @@ pub struct MapArgs {
     /// Fuse at the odometric pose (what the robot knew) or the true pose.
     #[arg(long, default_value = "odometry", value_parser = ["odometry", "truth"])]
     pub poses: String,
-    /// gpu, cpu, or auto (the GPU when an adapter exists, else the CPU with a notice).
+    /// gpu, cpu (all cores), cpu-ref (the single-threaded reference), or auto (the GPU
+    /// when an adapter exists, else the CPU with a notice).
     #[arg(long, default_value = "auto")]
     pub backend: BackendChoice,
     /// Inverse sensor model: network (the learned 12-10-1 network, --model) or

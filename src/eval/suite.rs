@@ -3,16 +3,17 @@
 //!
 //! World `i` of a suite with seed `S` is simulated with seed `S + i` (and, when the
 //! worlds are generated, generated with seed `S + i` too), so one world of a suite can be
-//! rerun alone. Worlds are simulated in parallel; maps are fused on the GPU when the
-//! backend has one (network models), else on the CPU in parallel over worlds, every rule
-//! of a model from one network evaluation per (cell, stop).
+//! rerun alone. Worlds are simulated in parallel; maps are fused with
+//! `Backend::fuse_groups`, one map group per world (every rule of a model from one
+//! network evaluation per (cell, stop)): batched on the GPU for network models, on all
+//! cores of the CPU otherwise.
 
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::eval::quality::{score_map, Grid, MapQuality};
-use crate::fusion::cpu_mapper::{fuse_stops_multi, observed_mask};
-use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
+use crate::fusion::cpu_mapper::observed_mask;
+use crate::fusion::{FuseGroup, FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
 use crate::pipeline::{
     stop_selection::select_stops, Backend, PoseSource, RepeatPolicy, SaturationPolicy, StopPolicy,
@@ -188,55 +189,104 @@ fn grid_of(world: &World, cell_mm: f32) -> Grid {
     }
 }
 
-/// Maps one world with every model and rule and scores the maps. `gpu`: a GPU backend
-/// for the network models (else everything runs on the CPU).
-fn map_world(
-    w: &SuiteWorld,
-    sim: &Simulated,
+/// Map memory one chunk of worlds may take at once (all rules of one model), bytes.
+const CHUNK_BYTES: usize = 512 << 20;
+
+/// Consecutive runs of world indices whose maps (one per rule) fit [`CHUNK_BYTES`].
+fn world_chunks(worlds: &[SuiteWorld], cfg: &SuiteConfig) -> Vec<Vec<usize>> {
+    let mut chunks: Vec<Vec<usize>> = Vec::new();
+    let mut bytes = 0usize;
+    for (i, w) in worlds.iter().enumerate() {
+        let g = grid_of(&w.world, cfg.cell_mm);
+        let b = g.cols * g.rows * 4 * cfg.rules.len().max(1);
+        match chunks.last_mut() {
+            Some(c) if bytes + b <= CHUNK_BYTES => c.push(i),
+            _ => {
+                chunks.push(vec![i]);
+                bytes = 0;
+            }
+        }
+        bytes += b;
+    }
+    chunks
+}
+
+/// Maps every world with every model and rule and scores the maps. Per model, a
+/// chunk of worlds goes to the backend at once, one map group per world (every rule
+/// from one network evaluation per (cell, stop)): batched on the GPU, in parallel on
+/// the CPU. `tick` is called once per world mapped.
+fn map_worlds(
+    worlds: &[SuiteWorld],
+    sims: &[Simulated],
     models: &[SuiteModel],
     cfg: &SuiteConfig,
-    mut gpu: Option<&mut Backend>,
-) -> Result<Vec<MapEntry>> {
-    let grid = grid_of(&w.world, cfg.cell_mm);
-    let new_map = || GlobalMap::new(grid.cols, grid.rows, cfg.cell_mm, [0.0, 0.0]);
-    let mut out = Vec::new();
-    for m in models {
-        let params: Vec<FusionParams> = cfg
-            .rules
-            .iter()
-            .map(|&rule| {
-                FusionParams::new(
-                    rule,
-                    PriorMode::Model,
-                    m.model.prior(),
-                    cfg.eps,
-                    None,
-                    m.model.radius_mm(),
-                )
-            })
-            .collect();
-        let mut maps: Vec<GlobalMap> = params.iter().map(|_| new_map()).collect();
-        match (&mut gpu, &m.model) {
-            (Some(backend), SensorModel::Learned(_)) => {
-                for (map, p) in maps.iter_mut().zip(&params) {
-                    backend.fuse(map, &m.model, p, &sim.stops)?;
-                }
+    backend: &mut Backend,
+    tick: &(dyn Fn() + Sync),
+) -> Result<Vec<Vec<MapEntry>>> {
+    let mut out: Vec<Vec<MapEntry>> = vec![Vec::new(); worlds.len()];
+    for chunk in world_chunks(worlds, cfg) {
+        for m in models {
+            let params: Vec<FusionParams> = cfg
+                .rules
+                .iter()
+                .map(|&rule| {
+                    FusionParams::new(
+                        rule,
+                        PriorMode::Model,
+                        m.model.prior(),
+                        cfg.eps,
+                        None,
+                        m.model.radius_mm(),
+                    )
+                })
+                .collect();
+            let mut maps: Vec<Vec<GlobalMap>> = chunk
+                .iter()
+                .map(|&i| {
+                    let g = grid_of(&worlds[i].world, cfg.cell_mm);
+                    vec![GlobalMap::new(g.cols, g.rows, cfg.cell_mm, [0.0, 0.0]); params.len()]
+                })
+                .collect();
+            let mut groups: Vec<FuseGroup> = maps
+                .iter_mut()
+                .zip(&chunk)
+                .map(|(ms, &i)| FuseGroup {
+                    maps: ms,
+                    params: &params,
+                    stops: &sims[i].stops,
+                })
+                .collect();
+            backend.fuse_groups(&m.model, &mut groups)?;
+            drop(groups);
+            let scored: Vec<Result<Vec<MapEntry>>> = chunk
+                .par_iter()
+                .zip(&maps)
+                .map(|(&i, ms)| {
+                    let (w, sim) = (&worlds[i], &sims[i]);
+                    let grid = grid_of(&w.world, cfg.cell_mm);
+                    let observed = observed_mask(&ms[0], m.model.radius_mm(), &sim.stops);
+                    let mut entries = Vec::new();
+                    for (map, rule) in ms.iter().zip(&cfg.rules) {
+                        let probs = map.probabilities(*rule);
+                        if let Some(quality) =
+                            score_map(&w.world, &grid, &probs, &observed, &sim.true_poses)?
+                        {
+                            entries.push(MapEntry {
+                                model: m.name.clone(),
+                                rule: rule.name().to_string(),
+                                quality,
+                            });
+                        }
+                    }
+                    Ok(entries)
+                })
+                .collect();
+            for (&i, e) in chunk.iter().zip(scored) {
+                out[i].extend(e?);
             }
-            (_, SensorModel::Learned(net)) => {
-                fuse_stops_multi(&mut maps, &net.network, &params, &sim.stops)
-            }
-            (_, SensorModel::Analytic(a)) => fuse_stops_multi(&mut maps, a, &params, &sim.stops),
         }
-        let observed = observed_mask(&maps[0], m.model.radius_mm(), &sim.stops);
-        for (map, rule) in maps.iter().zip(&cfg.rules) {
-            let probs = map.probabilities(*rule);
-            if let Some(quality) = score_map(&w.world, &grid, &probs, &observed, &sim.true_poses)? {
-                out.push(MapEntry {
-                    model: m.name.clone(),
-                    rule: rule.name().to_string(),
-                    quality,
-                });
-            }
+        for _ in &chunk {
+            tick();
         }
     }
     Ok(out)
@@ -261,26 +311,7 @@ pub fn run_suite(
             r
         })
         .collect::<Result<_>>()?;
-    let maps: Vec<Vec<MapEntry>> = match backend {
-        Backend::Gpu(_) => worlds
-            .iter()
-            .zip(&sims)
-            .map(|(w, s)| {
-                let r = map_world(w, s, models, cfg, Some(&mut *backend));
-                tick();
-                r
-            })
-            .collect::<Result<_>>()?,
-        Backend::Cpu => worlds
-            .par_iter()
-            .zip(&sims)
-            .map(|(w, s)| {
-                let r = map_world(w, s, models, cfg, None);
-                tick();
-                r
-            })
-            .collect::<Result<_>>()?,
-    };
+    let maps = map_worlds(worlds, &sims, models, cfg, backend, tick)?;
     let results = worlds
         .iter()
         .zip(sims)

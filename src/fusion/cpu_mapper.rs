@@ -1,14 +1,31 @@
-//! Rotated fusion on the CPU: the reference the GPU kernel is diffed against.
+//! Rotated fusion on the CPU: the reference the GPU kernel is diffed against, and
+//! its parallel twin.
 //!
 //! For every global cell whose centre lies within R of a stop's position, the
 //! centre is turned into the robot frame at that stop's pose and the network is
 //! evaluated there — exact at any resolution, no resampling. Parts of a disc
 //! outside the map are clipped.
+//!
+//! [`fuse_stops`] / [`fuse_stops_multi`] are the single-threaded reference.
+//! [`fuse_stops_par`] / [`fuse_stops_multi_par`] / [`fuse_groups`] spread the same
+//! work over all cores (rayon): the map is cut into bands of [`PAR_BAND_ROWS`] rows,
+//! and each band runs every stop, in log order, over its own rows with the same
+//! f32 expressions. Each cell then sees the same updates in the same order as in
+//! the reference, so the J-sums are equal bit for bit by construction, whatever
+//! the number of threads.
+
+use rayon::prelude::*;
 
 use crate::constants::N_SENSORS;
 use crate::fusion::global_map::GlobalMap;
+use crate::fusion::group::FuseGroup;
 use crate::fusion::rule::FusionRule;
 use crate::ism::sensor_model::LocalModel;
+
+/// Map rows per task of the parallel CPU mapper: small enough to balance the work
+/// of stops that crowd one part of the map, large enough that a task's pass over
+/// the stop list is cheap beside its cells.
+pub const PAR_BAND_ROWS: usize = 16;
 
 /// One stop to fuse: pose (x mm, y mm, θ rad CCW from +x) and averaged readings.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,10 +105,19 @@ pub fn to_robot_frame(dx: f32, dy: f32, cos_t: f32, sin_t: f32) -> (f32, f32) {
 /// the stop's position (dx, dy = centre − position, mm, f32 in the shader's order),
 /// row by row. The one definition of "the cells a stop's disc touches".
 #[inline]
-pub fn for_each_disc_cell(
+pub fn for_each_disc_cell(map: &GlobalMap, stop: &MapStop, r: f32, f: impl FnMut(usize, f32, f32)) {
+    for_each_disc_cell_in_rows(map, stop, r, 0, map.rows, f);
+}
+
+/// [`for_each_disc_cell`] restricted to map rows `row_lo..row_hi` (the same cells of
+/// those rows, in the same order, with the same f32 expressions).
+#[inline]
+pub fn for_each_disc_cell_in_rows(
     map: &GlobalMap,
     stop: &MapStop,
     r: f32,
+    row_lo: usize,
+    row_hi: usize,
     mut f: impl FnMut(usize, f32, f32),
 ) {
     let Some((c0, c1)) = map.axis_range(stop.x_mm, r, map.origin_mm[0], map.cols) else {
@@ -100,6 +126,10 @@ pub fn for_each_disc_cell(
     let Some((r0, r1)) = map.axis_range(stop.y_mm, r, map.origin_mm[1], map.rows) else {
         return;
     };
+    let (r0, r1) = (r0.max(row_lo), r1.min(row_hi.saturating_sub(1)));
+    if r0 > r1 || row_lo >= row_hi {
+        return;
+    }
     for row in r0..=r1 {
         for col in c0..=c1 {
             let c = map.cell_center(col, row);
@@ -191,6 +221,123 @@ pub fn fuse_stops_multi<M: LocalModel + ?Sized>(
     first.sum = sums.next().expect("one sum per map");
     for (m, s) in rest.iter_mut().zip(sums) {
         m.sum = s;
+    }
+}
+
+/// [`fuse_stops`] on all cores: bit for bit the reference's J-sums.
+pub fn fuse_stops_par<M>(map: &mut GlobalMap, net: &M, params: &FusionParams, stops: &[MapStop])
+where
+    M: LocalModel + ?Sized,
+    M::Stop: Send + Sync,
+{
+    fuse_stops_multi_par(
+        std::slice::from_mut(map),
+        net,
+        std::slice::from_ref(params),
+        stops,
+    );
+}
+
+/// [`fuse_stops_multi`] on all cores: bit for bit the reference's J-sums. The map
+/// is cut into bands of [`PAR_BAND_ROWS`] rows fused in parallel, each running
+/// every stop in log order over its rows.
+///
+/// # Panics
+/// As [`fuse_stops_multi`].
+pub fn fuse_stops_multi_par<M>(
+    maps: &mut [GlobalMap],
+    net: &M,
+    params: &[FusionParams],
+    stops: &[MapStop],
+) where
+    M: LocalModel + ?Sized,
+    M::Stop: Send + Sync,
+{
+    assert_eq!(maps.len(), params.len(), "fuse_stops_multi_par: one rule per map");
+    let Some(first) = maps.first() else {
+        return;
+    };
+    assert!(
+        maps.iter().all(|m| crate::fusion::group::same_grid(m, first)),
+        "fuse_stops_multi_par: the maps must share one grid"
+    );
+    let r = params[0].radius_mm;
+    assert!(
+        params.iter().all(|p| p.radius_mm == r),
+        "fuse_stops_multi_par: one radius"
+    );
+    let grid = first.clone_empty();
+    let cols = grid.cols;
+    if cols == 0 || grid.rows == 0 || stops.is_empty() {
+        return;
+    }
+    // The per-stop work, once: the model's per-stop part and the heading's sin/cos.
+    let prepared: Vec<(M::Stop, f32, f32)> = stops
+        .par_iter()
+        .map(|s| {
+            let (sin_t, cos_t) = s.theta_rad.sin_cos();
+            (net.prepare(&s.sensors), sin_t, cos_t)
+        })
+        .collect();
+    let band_len = PAR_BAND_ROWS * cols;
+    // bands[b][k]: band b of map k.
+    let mut bands: Vec<Vec<&mut [f32]>> = Vec::new();
+    for m in maps.iter_mut() {
+        for (b, chunk) in m.sum.chunks_mut(band_len).enumerate() {
+            if bands.len() <= b {
+                bands.push(Vec::with_capacity(params.len()));
+            }
+            bands[b].push(chunk);
+        }
+    }
+    bands.into_par_iter().enumerate().for_each(|(b, mut sums)| {
+        let row_lo = b * PAR_BAND_ROWS;
+        let row_hi = (row_lo + PAR_BAND_ROWS).min(grid.rows);
+        let base = row_lo * cols;
+        for (stop, (pre, sin_t, cos_t)) in stops.iter().zip(&prepared) {
+            for_each_disc_cell_in_rows(&grid, stop, r, row_lo, row_hi, |i, dx, dy| {
+                let (lx, ly) = to_robot_frame(dx, dy, *cos_t, *sin_t);
+                let p = net.eval(pre, lx, ly, r);
+                for (sum, params) in sums.iter_mut().zip(params) {
+                    sum[i - base] = params.update(sum[i - base], p);
+                }
+            });
+        }
+    });
+}
+
+/// Fuses every group's stops into its maps on all cores (groups in parallel, each
+/// group's rows in parallel bands): for each map, bit for bit what
+/// [`fuse_stops`] gives it alone.
+///
+/// # Panics
+/// If a group fails [`FuseGroup::check`] (a bug in the caller).
+pub fn fuse_groups<M>(net: &M, groups: &mut [FuseGroup<'_>])
+where
+    M: LocalModel + ?Sized,
+    M::Stop: Send + Sync,
+{
+    groups.par_iter_mut().enumerate().for_each(|(i, g)| {
+        if let Err(e) = g.check(i) {
+            panic!("fuse_groups: {e}");
+        }
+        if !g.maps.is_empty() {
+            fuse_stops_multi_par(g.maps, net, g.params, g.stops);
+        }
+    });
+}
+
+/// The single-threaded reference of [`fuse_groups`]: each group with
+/// [`fuse_stops_multi`], one after another.
+///
+/// # Panics
+/// If a group fails [`FuseGroup::check`].
+pub fn fuse_groups_ref<M: LocalModel + ?Sized>(net: &M, groups: &mut [FuseGroup<'_>]) {
+    for (i, g) in groups.iter_mut().enumerate() {
+        if let Err(e) = g.check(i) {
+            panic!("fuse_groups_ref: {e}");
+        }
+        fuse_stops_multi(g.maps, net, g.params, g.stops);
     }
 }
 

@@ -32,6 +32,18 @@ impl GlobalMap {
         }
     }
 
+    /// The same grid with no J-sums (`sum` empty): for code that needs only the
+    /// geometry.
+    pub fn clone_empty(&self) -> Self {
+        GlobalMap {
+            cols: self.cols,
+            rows: self.rows,
+            cell_mm: self.cell_mm,
+            origin_mm: self.origin_mm,
+            sum: Vec::new(),
+        }
+    }
+
     /// World coordinates (mm) of the centre of cell (col, row), in the shader's f32 order.
     #[inline]
     pub fn cell_center(&self, col: usize, row: usize) -> [f32; 2] {

@@ -48,6 +48,7 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::fusion::cpu_mapper::{FusionParams, MapStop};
 use crate::fusion::global_map::GlobalMap;
+pub use crate::fusion::group::FuseGroup;
 use crate::gpu::binning::Binned;
 use crate::gpu::buffers::{self, GrowBuffer};
 use crate::gpu::context::GpuContext;
@@ -89,18 +90,6 @@ impl FuseStats {
         self.submits += o.submits;
         self.batches += o.batches;
     }
-}
-
-/// Maps of one grid fused from the same stops, one rule each: one network
-/// evaluation per (cell, stop) updates all of them.
-#[derive(Debug)]
-pub struct FuseGroup<'a> {
-    /// The maps (their J-sums are continued), all on one grid.
-    pub maps: &'a mut [GlobalMap],
-    /// One per map: rule, prior, clamps; all with one radius.
-    pub params: &'a [FusionParams],
-    /// The stops, in log order.
-    pub stops: &'a [MapStop],
 }
 
 /// Pipelines are specialised by network weights, per-variant rules and belief clamps.
@@ -740,33 +729,10 @@ fn bind(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
     }
 }
 
-/// Rejects a group the GPU path cannot fuse like the CPU: maps of different grids,
-/// rules of different radii, a count of params other than of maps, and any input
-/// [`check_inputs`] refuses.
+/// Rejects a group the GPU path cannot fuse like the CPU: a bad shape
+/// ([`FuseGroup::check`]) or any input [`check_inputs`] refuses.
 fn check_group(gi: usize, g: &FuseGroup, net: &Network) -> Result<()> {
-    let bad = |m: String| Err(Error::Usage(format!("fusion group {gi}: {m}")));
-    if g.maps.len() != g.params.len() {
-        return bad(format!(
-            "{} maps but {} fusion rules (one per map)",
-            g.maps.len(),
-            g.params.len()
-        ));
-    }
-    let Some(first) = g.maps.first() else {
-        return Ok(());
-    };
-    if !g.maps.iter().all(|m| {
-        m.cols == first.cols
-            && m.rows == first.rows
-            && m.cell_mm.to_bits() == first.cell_mm.to_bits()
-            && m.origin_mm.map(f32::to_bits) == first.origin_mm.map(f32::to_bits)
-    }) {
-        return bad("the maps of a group must share one grid".into());
-    }
-    let r = g.params[0].radius_mm;
-    if !g.params.iter().all(|p| p.radius_mm.to_bits() == r.to_bits()) {
-        return bad("the rules of a group must share one local-map radius".into());
-    }
+    g.check(gi)?;
     for (m, p) in g.maps.iter().zip(g.params) {
         check_inputs(m, net, p, g.stops)?;
     }

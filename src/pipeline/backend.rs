@@ -1,17 +1,20 @@
-//! Where the fusion runs: the CPU reference or the GPU kernels.
+//! Where the fusion runs: the GPU kernels, the CPU on all cores, or the
+//! single-threaded CPU reference.
 
 use std::str::FromStr;
 
-use crate::fusion::{cpu_mapper, FusionParams, GlobalMap, MapStop};
+use crate::fusion::{cpu_mapper, FuseGroup, FusionParams, GlobalMap, MapStop};
 use crate::gpu::{GpuContext, GpuMapper};
 use crate::ism::SensorModel;
 use crate::Result;
 
-/// `--backend`: `gpu`, `cpu` or `auto` (the GPU when an adapter exists, else the CPU).
+/// `--backend`: `gpu`, `cpu` (all cores), `cpu-ref` (the single-threaded reference)
+/// or `auto` (the GPU when an adapter exists, else the CPU).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BackendChoice {
     Gpu,
     Cpu,
+    CpuRef,
     #[default]
     Auto,
 }
@@ -22,15 +25,20 @@ impl FromStr for BackendChoice {
         match s {
             "gpu" => Ok(BackendChoice::Gpu),
             "cpu" => Ok(BackendChoice::Cpu),
+            "cpu-ref" => Ok(BackendChoice::CpuRef),
             "auto" => Ok(BackendChoice::Auto),
-            o => Err(format!("unknown backend {o:?} (gpu, cpu, auto)")),
+            o => Err(format!("unknown backend {o:?} (gpu, cpu, cpu-ref, auto)")),
         }
     }
 }
 
 /// A ready backend. The GPU one holds its context, pipelines and buffers, built once.
 pub enum Backend {
+    /// The CPU on all cores ([`cpu_mapper::fuse_groups`]): bit for bit the reference.
     Cpu,
+    /// The single-threaded CPU reference ([`cpu_mapper::fuse_stops_multi`]).
+    CpuRef,
+    /// The GPU kernels.
     Gpu(Box<GpuMapper>),
 }
 
@@ -40,6 +48,7 @@ impl Backend {
     pub fn open(choice: BackendChoice, verbose: bool) -> Result<Backend> {
         match choice {
             BackendChoice::Cpu => Ok(Backend::Cpu),
+            BackendChoice::CpuRef => Ok(Backend::CpuRef),
             BackendChoice::Gpu => Ok(Backend::Gpu(Box::new(GpuMapper::new(&GpuContext::new(
                 verbose,
             )?)?))),
@@ -55,16 +64,29 @@ impl Backend {
         }
     }
 
+    /// Opens the GPU backend on an existing context (shared with other users of it).
+    pub fn on_context(ctx: &GpuContext) -> Result<Backend> {
+        Ok(Backend::Gpu(Box::new(GpuMapper::new(ctx)?)))
+    }
+
+    /// Caps the GPU memory a batch of maps may take (no effect on the CPU backends).
+    pub fn set_max_gpu_bytes(&mut self, bytes: u64) {
+        if let Backend::Gpu(g) = self {
+            g.max_gpu_bytes = bytes;
+        }
+    }
+
     /// A short name for messages.
     pub fn describe(&self) -> String {
         match self {
-            Backend::Cpu => "cpu".into(),
+            Backend::Cpu => format!("cpu ({} threads)", rayon::current_num_threads()),
+            Backend::CpuRef => "cpu-ref (1 thread)".into(),
             Backend::Gpu(m) => format!("gpu ({})", m.context().adapter_description()),
         }
     }
 
     /// Fuses stops (in order) into the map. The analytic model has no GPU kernel: it
-    /// always runs on the CPU reference.
+    /// always runs on the CPU (all cores, or the reference with `CpuRef`).
     pub fn fuse(
         &mut self,
         map: &mut GlobalMap,
@@ -72,26 +94,64 @@ impl Backend {
         params: &FusionParams,
         stops: &[MapStop],
     ) -> Result<()> {
+        self.fuse_many(
+            std::slice::from_mut(map),
+            model,
+            std::slice::from_ref(params),
+            stops,
+        )
+    }
+
+    /// Fuses stops (in order) into several maps of one grid, one rule each, from one
+    /// network evaluation per (cell, stop): for each map what [`Backend::fuse`] gives
+    /// it alone (bit for bit on the CPU, within the GPU tolerances on the GPU).
+    pub fn fuse_many(
+        &mut self,
+        maps: &mut [GlobalMap],
+        model: &SensorModel,
+        params: &[FusionParams],
+        stops: &[MapStop],
+    ) -> Result<()> {
+        self.fuse_groups(
+            model,
+            &mut [FuseGroup {
+                maps,
+                params,
+                stops,
+            }],
+        )
+    }
+
+    /// Fuses many map groups with one model (see [`FuseGroup`]): on the GPU in
+    /// batches, stop k of every group of a batch in one dispatch; on the CPU on all
+    /// cores (groups and bands of rows in parallel); with `CpuRef`, one after another.
+    pub fn fuse_groups(&mut self, model: &SensorModel, groups: &mut [FuseGroup<'_>]) -> Result<()> {
+        for (i, g) in groups.iter().enumerate() {
+            g.check(i)?;
+        }
         match (self, model) {
-            (Backend::Cpu, SensorModel::Learned(m)) => {
-                cpu_mapper::fuse_stops(map, &m.network, params, stops);
-                Ok(())
+            (Backend::CpuRef, SensorModel::Learned(m)) => {
+                cpu_mapper::fuse_groups_ref(&m.network, groups)
             }
-            (_, SensorModel::Analytic(a)) => {
-                cpu_mapper::fuse_stops(map, a, params, stops);
-                Ok(())
-            }
+            (Backend::CpuRef, SensorModel::Analytic(a)) => cpu_mapper::fuse_groups_ref(a, groups),
+            (Backend::Cpu, SensorModel::Learned(m)) => cpu_mapper::fuse_groups(&m.network, groups),
+            (_, SensorModel::Analytic(a)) => cpu_mapper::fuse_groups(a, groups),
             (Backend::Gpu(g), SensorModel::Learned(m)) => {
-                g.fuse(map, &m.network, params, stops).map(|_| ())
+                g.fuse_groups(&m.network, groups)?;
             }
         }
+        Ok(())
     }
 
     /// Where a map with `model` actually runs, for messages.
     pub fn describe_for(&self, model: &SensorModel) -> String {
-        match model {
-            SensorModel::Analytic(_) => "cpu (the analytic model has no GPU kernel)".into(),
-            SensorModel::Learned(_) => self.describe(),
+        match (self, model) {
+            (Backend::CpuRef, _) => self.describe(),
+            (_, SensorModel::Analytic(_)) => format!(
+                "cpu ({} threads; the analytic model has no GPU kernel)",
+                rayon::current_num_threads()
+            ),
+            (_, SensorModel::Learned(_)) => self.describe(),
         }
     }
 }

@@ -2,6 +2,7 @@
 
 use std::path::Path;
 
+use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use crate::fusion::cpu_mapper::observed_mask;
@@ -105,8 +106,34 @@ pub fn variant_label(rule: FusionRule, prior: PriorMode) -> String {
 }
 
 impl MapJob<'_> {
-    /// Fuses the stops with every variant on `backend`.
+    /// Fuses the stops with every variant on `backend`: all variants share the grid
+    /// and the stops, so one network evaluation per (cell, stop) updates every map
+    /// ([`Backend::fuse_many`]). Metrics are computed in parallel.
     pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
+        let o = &self.options;
+        let params: Vec<FusionParams> = o
+            .variants
+            .iter()
+            .map(|&(rule, prior)| {
+                FusionParams::new(
+                    rule,
+                    prior,
+                    self.model.prior(),
+                    o.eps,
+                    o.clamp_belief,
+                    self.model.radius_mm(),
+                )
+            })
+            .collect();
+        let mut maps =
+            vec![GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm); o.variants.len()];
+        backend.fuse_many(&mut maps, self.model, &params, stops)?;
+        self.finish(stops, maps)
+    }
+
+    /// Turns fused maps (one per variant, in order) into results with probabilities
+    /// and metrics (against the world, when one is known).
+    pub fn finish(&self, stops: &[MapStop], maps: Vec<GlobalMap>) -> Result<Vec<MapResult>> {
         let o = &self.options;
         let observed = {
             let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
@@ -121,44 +148,36 @@ impl MapJob<'_> {
                 [o.origin_mm[0] as f64, o.origin_mm[1] as f64],
             )
         });
-        let mut results = Vec::new();
-        for &(rule, prior) in &o.variants {
-            let params = FusionParams::new(
-                rule,
-                prior,
-                self.model.prior(),
-                o.eps,
-                o.clamp_belief,
-                self.model.radius_mm(),
-            );
-            let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-            backend.fuse(&mut map, self.model, &params, stops)?;
-            let probabilities = map.probabilities(rule);
-            let metrics = match (&truth, self.world) {
-                (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
-                    Some(start) => Some(map_metrics(
-                        &probabilities,
-                        &t.cells,
-                        o.cols,
-                        o.rows,
-                        start,
-                        o.cell_mm,
-                        &observed,
-                    )?),
-                    None => None,
-                },
-                _ => None,
-            };
-            results.push(MapResult {
-                label: variant_label(rule, prior),
-                rule,
-                prior,
-                map,
-                probabilities,
-                metrics,
-            });
-        }
-        Ok(results)
+        o.variants
+            .par_iter()
+            .zip(maps)
+            .map(|(&(rule, prior), map)| {
+                let probabilities = map.probabilities(rule);
+                let metrics = match (&truth, self.world) {
+                    (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
+                        Some(start) => Some(map_metrics(
+                            &probabilities,
+                            &t.cells,
+                            o.cols,
+                            o.rows,
+                            start,
+                            o.cell_mm,
+                            &observed,
+                        )?),
+                        None => None,
+                    },
+                    _ => None,
+                };
+                Ok(MapResult {
+                    label: variant_label(rule, prior),
+                    rule,
+                    prior,
+                    map,
+                    probabilities,
+                    metrics,
+                })
+            })
+            .collect()
     }
 }
 
