@@ -2,7 +2,8 @@
 //!
 //! The pipeline, one module per stage (see ARCHITECTURE.md):
 //! `world` → `robot` (simulator) → `odometry` → `runlog` → `ism` (12-10-1 network)
-//! → `fusion` (CPU reference) / `gpu` (WGSL kernels) → `output`.
+//! → `fusion` (CPU reference) / `gpu` (WGSL kernels) → `output`; `pipeline` ties
+//! them into a mapping job and `batch` runs many of them on one backend.
 //!
 //! Units: millimetres and radians inside the code; degrees only in files and on
 //! the command line. World frame: x right, y up, origin at the map's lower-left
@@ -12,6 +13,7 @@
 // shaders' loop shape so the two read side by side (STYLE.md).
 #![allow(clippy::needless_range_loop)]
 
+pub mod batch;
 pub mod cli;
 pub mod constants;
 pub mod error;

@@ -2,6 +2,8 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod batch;
+pub mod batch_merge;
 pub mod bench;
 pub mod compare;
 pub mod eval;
@@ -31,6 +33,10 @@ pub enum Command {
     Map(map::Args),
     /// Map a recorded run log (simulated or from a real robot).
     Fuse(fuse::Args),
+    /// Map every job of a manifest (runs × variants) on one backend; resumable, shardable.
+    Batch(batch::Args),
+    /// Join the summaries of a sharded batch's shards.
+    BatchMerge(batch_merge::Args),
     /// Explore a world and record a run log (JSON Lines).
     Simulate(simulate::Args),
     /// Render a world's ground truth as a PNG.
@@ -49,7 +55,7 @@ pub enum Command {
     IsmEval(ism_eval::Args),
     /// The network's local maps: Fig. 7 (beside the true local world) or Fig. 5 (--sensors).
     LocalMaps(local_maps::Args),
-    /// The paper's mapping workload on the GPU and the CPU: cell updates per second.
+    /// The paper's mapping workload on the GPU and the CPU (--batch B: many maps at once).
     Bench(bench::Args),
     /// The map-quality suite: generated worlds × every rule × both sensor models.
     Eval(eval::Args),
@@ -59,6 +65,11 @@ pub enum Command {
 pub fn main() -> i32 {
     let cli = Cli::parse();
     let result: crate::Result<()> = match cli.command {
+        Command::Batch(a) => match batch::run(a) {
+            Ok(code) => return code,
+            Err(e) => Err(e),
+        },
+        Command::BatchMerge(a) => batch_merge::run(a),
         Command::Map(a) => map::run(a),
         Command::Fuse(a) => fuse::run(a),
         Command::Simulate(a) => simulate::run(a),

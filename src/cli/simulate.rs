@@ -85,8 +85,9 @@ impl RunArgs {
         umbmark_calibration(wheels, self.seed)
     }
 
-    /// The simulation configuration.
-    pub fn config(&self) -> Result<SimConfig> {
+    /// Checks the values without running anything (what [`RunArgs::config`] checks
+    /// before UMBmark and the calibration file).
+    pub fn check(&self) -> Result<()> {
         if !(self.recalibrate_mm.is_finite() && self.recalibrate_mm >= 0.0) {
             return Err(Error::Usage(format!(
                 "--recalibrate-mm must be >= 0, got {}",
@@ -96,6 +97,12 @@ impl RunArgs {
         if self.steps_per_stop == 0 {
             return Err(Error::Usage("--steps-per-stop must be at least 1".into()));
         }
+        self.wheels().map(|_| ())
+    }
+
+    /// The simulation configuration.
+    pub fn config(&self) -> Result<SimConfig> {
+        self.check()?;
         let wheels = self.wheels()?;
         let calibration = self.calibration(&wheels)?;
         Ok(SimConfig {
