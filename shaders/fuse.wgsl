@@ -13,16 +13,15 @@
 // map of the group (fuse_variants, generated).
 
 @group(0) @binding(0) var<uniform> params: FuseParams;
-@group(0) @binding(1) var<uniform> variants: array<VariantParams, MAX_VARIANTS>;
-@group(0) @binding(2) var<uniform> dispatch: GpuDispatch;
+@group(0) @binding(1) var<uniform> dispatch: GpuDispatch;
 // Per work item: (slot, index of the band's first row in the slot's span table).
-@group(0) @binding(3) var<storage, read> work: array<vec2<u32>>;
+@group(0) @binding(2) var<storage, read> work: array<vec2<u32>>;
 // One record per (group, stop) of this submit.
-@group(0) @binding(4) var<storage, read> slots: array<GpuStop>;
+@group(0) @binding(3) var<storage, read> slots: array<GpuStop>;
 // Per slot and row: [first column, one past the last column] inside the disc.
-@group(0) @binding(5) var<storage, read> spans: array<vec2<u32>>;
+@group(0) @binding(4) var<storage, read> spans: array<vec2<u32>>;
 // Every map of the batch, each row-major with row 0 = lowest y (GlobalMap::sum).
-@group(0) @binding(6) var<storage, read_write> maps: array<f32>;
+@group(0) @binding(5) var<storage, read_write> maps: array<f32>;
 
 // Invocations along y (1 on CPU adapters, FUSE_BAND_ROWS on GPUs; set from Rust).
 override FUSE_WG_ROWS: u32 = 1u;

@@ -16,18 +16,6 @@ struct FuseParams {
     _pad2: u32,
 }
 
-// One variant's numeric constants (its rule and clamp flag are overrides).
-struct VariantParams {
-    eps: f32,
-    j_prior: f32,
-    clamp_lo: f32,
-    clamp_hi: f32,
-    k: f32,
-    _pad0: f32,
-    _pad1: f32,
-    _pad2: f32,
-}
-
 // One stop of one map group: pose, the sensor half of the first layer, its span
 // table and where the group's maps start.
 struct GpuStop {

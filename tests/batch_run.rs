@@ -69,9 +69,21 @@ fn tree(root: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 fn assert_same_tree(a: &Path, b: &Path) {
     let (ta, tb) = (tree(a), tree(b));
     let names = |t: &BTreeMap<PathBuf, Vec<u8>>| t.keys().cloned().collect::<Vec<_>>();
-    assert_eq!(names(&ta), names(&tb), "{} and {} hold different files", a.display(), b.display());
+    assert_eq!(
+        names(&ta),
+        names(&tb),
+        "{} and {} hold different files",
+        a.display(),
+        b.display()
+    );
     for (k, v) in &ta {
-        assert!(tb[k] == *v, "{} differs between {} and {}", k.display(), a.display(), b.display());
+        assert!(
+            tb[k] == *v,
+            "{} differs between {} and {}",
+            k.display(),
+            a.display(),
+            b.display()
+        );
     }
 }
 
@@ -110,17 +122,42 @@ fn five_job_manifest(dir: &Path) -> PathBuf {
 fn a_failing_job_in_the_middle_is_recorded_and_the_rest_run() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
-    std::fs::write(d.join("broken.toml"), "name = \"broken\"\nsize_mm = [100.0]\n").unwrap();
+    std::fs::write(
+        d.join("broken.toml"),
+        "name = \"broken\"\nsize_mm = [100.0]\n",
+    )
+    .unwrap();
     let manifest = [
         sim_job("first", 1, "[{\"cell_mm\": 4}]"),
         "{\"id\": \"nolog\", \"log\": \"runs/missing.jsonl\"}".to_string(),
         sim_job("badworld", 2, "[{\"cell_mm\": 4}]").replace("builtin:four_boxes", "broken.toml"),
-        sim_job("last", 3, "[{\"cell_mm\": 4}, {\"cell_mm\": 4, \"fusion\": \"all\", \"label\": \"all\"}]"),
+        sim_job(
+            "last",
+            3,
+            "[{\"cell_mm\": 4}, {\"cell_mm\": 4, \"fusion\": \"all\", \"label\": \"all\"}]",
+        ),
     ]
     .join("\n");
     std::fs::write(d.join("m.jsonl"), manifest).unwrap();
-    let o = gridfuse_in(d, &["batch", "--manifest", "m.jsonl", "--out", "out", "--backend", "cpu"], &[]);
-    assert_eq!(o.status.code(), Some(2), "some jobs failed: exit 2\n{}", text(&o));
+    let o = gridfuse_in(
+        d,
+        &[
+            "batch",
+            "--manifest",
+            "m.jsonl",
+            "--out",
+            "out",
+            "--backend",
+            "cpu",
+        ],
+        &[],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "some jobs failed: exit 2\n{}",
+        text(&o)
+    );
     let rows = read_jsonl(&d.join("out/summary.jsonl")).unwrap();
     let ids: Vec<(&str, Status)> = rows.iter().map(|r| (r.id.as_str(), r.status)).collect();
     assert_eq!(
@@ -139,8 +176,16 @@ fn a_failing_job_in_the_middle_is_recorded_and_the_rest_run() {
         "{}",
         text(&o)
     );
-    assert!(rows[1].error.as_deref().unwrap().contains("missing.jsonl"), "{:?}", rows[1].error);
-    assert!(rows[2].error.as_deref().unwrap().contains("broken.toml"), "{:?}", rows[2].error);
+    assert!(
+        rows[1].error.as_deref().unwrap().contains("missing.jsonl"),
+        "{:?}",
+        rows[1].error
+    );
+    assert!(
+        rows[2].error.as_deref().unwrap().contains("broken.toml"),
+        "{:?}",
+        rows[2].error
+    );
     for r in rows.iter().filter(|r| r.status == Status::Ok) {
         let acc = r.metrics["accuracy"].as_f64().unwrap();
         assert!((0.5..=1.0).contains(&acc), "{r:?}");
@@ -160,7 +205,15 @@ fn a_rerun_skips_complete_jobs_and_force_redoes_them() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     five_job_manifest(d);
-    let args = ["batch", "--manifest", "m.jsonl", "--out", "out", "--backend", "cpu"];
+    let args = [
+        "batch",
+        "--manifest",
+        "m.jsonl",
+        "--out",
+        "out",
+        "--backend",
+        "cpu",
+    ];
     let o = gridfuse_in(d, &args, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
     let first = read_jsonl(&d.join("out/summary.jsonl")).unwrap();
@@ -172,27 +225,54 @@ fn a_rerun_skips_complete_jobs_and_force_redoes_them() {
 
     let o = gridfuse_in(d, &args, &[]);
     assert_eq!(o.status.code(), Some(0), "{}", text(&o));
-    assert!(String::from_utf8_lossy(&o.stdout).contains("0 mapped, 5 skipped"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("0 mapped, 5 skipped"),
+        "{}",
+        text(&o)
+    );
     let again = read_jsonl(&d.join("out/summary.jsonl")).unwrap();
     assert!(again.iter().all(|r| r.status == Status::Skipped));
     let as_ok: Vec<SummaryRow> = again
         .iter()
-        .map(|r| SummaryRow { status: Status::Ok, ..r.clone() })
+        .map(|r| SummaryRow {
+            status: Status::Ok,
+            ..r.clone()
+        })
         .collect();
-    assert_eq!(untimed(&as_ok), untimed(&first), "skipped rows keep their metrics");
+    assert_eq!(
+        untimed(&as_ok),
+        untimed(&first),
+        "skipped rows keep their metrics"
+    );
     assert_eq!(tree(&d.join("out")), before);
-    assert_eq!(mtime("out/c/tan/map.npy"), t_map, "a skipped job is not rewritten");
+    assert_eq!(
+        mtime("out/c/tan/map.npy"),
+        t_map,
+        "a skipped job is not rewritten"
+    );
 
     // A changed job is redone; the others are still skipped.
     let m = std::fs::read_to_string(d.join("m.jsonl")).unwrap();
-    std::fs::write(d.join("m.jsonl"), m.replacen("\"seed\": 3", "\"seed\": 33", 1)).unwrap();
+    std::fs::write(
+        d.join("m.jsonl"),
+        m.replacen("\"seed\": 3", "\"seed\": 33", 1),
+    )
+    .unwrap();
     let o = gridfuse_in(d, &args, &[]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("1 mapped, 4 skipped"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("1 mapped, 4 skipped"),
+        "{}",
+        text(&o)
+    );
 
     let mut forced = args.to_vec();
     forced.push("--force");
     let o = gridfuse_in(d, &forced, &[]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("5 mapped, 0 skipped"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("5 mapped, 0 skipped"),
+        "{}",
+        text(&o)
+    );
     let rows = read_jsonl(&d.join("out/summary.jsonl")).unwrap();
     assert!(rows.iter().all(|r| r.status == Status::Ok));
     assert_ne!(mtime("out/c/tan/map.npy"), t_map, "--force rewrites");
@@ -203,7 +283,14 @@ fn shards_together_equal_one_unsharded_run() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     five_job_manifest(d);
-    let base = ["batch", "--manifest", "m.jsonl", "--backend", "cpu", "--out"];
+    let base = [
+        "batch",
+        "--manifest",
+        "m.jsonl",
+        "--backend",
+        "cpu",
+        "--out",
+    ];
     let run = |out: &str, extra: &[&str], env: &[(&str, &str)]| {
         let mut a: Vec<&str> = base.to_vec();
         a.push(out);
@@ -216,7 +303,11 @@ fn shards_together_equal_one_unsharded_run() {
     // Shard 0 from --shard, 1 from a SLURM array (IDs 1..3), 2 from a Kubernetes
     // Indexed Job: every way of naming a shard.
     let o = run("sharded", &["--shard", "0/3"], &[]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("shard 0/3: 2 jobs"), "{}", text(&o));
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains("shard 0/3: 2 jobs"),
+        "{}",
+        text(&o)
+    );
     run(
         "sharded",
         &[],
@@ -226,7 +317,11 @@ fn shards_together_equal_one_unsharded_run() {
             ("SLURM_ARRAY_TASK_COUNT", "3"),
         ],
     );
-    run("sharded", &["--shard-count", "3"], &[("JOB_COMPLETION_INDEX", "2")]);
+    run(
+        "sharded",
+        &["--shard-count", "3"],
+        &[("JOB_COMPLETION_INDEX", "2")],
+    );
     let s = d.join("sharded");
     for i in 0..3 {
         assert!(s.join(format!("summary-shard-{i}-of-3.jsonl")).is_file());
@@ -239,7 +334,10 @@ fn shards_together_equal_one_unsharded_run() {
     let merged = read_jsonl(&s.join("summary.jsonl")).unwrap();
     assert_eq!(untimed(&merged), untimed(&whole));
     let csv = |p: &Path| std::fs::read_to_string(p).unwrap().lines().count();
-    assert_eq!(csv(&s.join("summary.csv")), csv(&d.join("whole/summary.csv")));
+    assert_eq!(
+        csv(&s.join("summary.csv")),
+        csv(&d.join("whole/summary.csv"))
+    );
 }
 
 #[test]
@@ -285,7 +383,10 @@ fn a_killed_batch_resumes_to_the_outputs_of_an_uninterrupted_run() {
     let done = |i: usize| d.join(format!("resumed/job{i}/job.json")).is_file();
     let t0 = Instant::now();
     while !(done(0) && done(1)) {
-        assert!(t0.elapsed() < Duration::from_secs(120), "the batch made no progress");
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the batch made no progress"
+        );
         if child.try_wait().unwrap().is_some() {
             break;
         }
@@ -308,7 +409,10 @@ fn a_killed_batch_resumes_to_the_outputs_of_an_uninterrupted_run() {
     let b: Vec<SummaryRow> = read_jsonl(&d.join("resumed/summary.jsonl"))
         .unwrap()
         .into_iter()
-        .map(|r| SummaryRow { status: Status::Ok, ..r })
+        .map(|r| SummaryRow {
+            status: Status::Ok,
+            ..r
+        })
         .collect();
     assert_eq!(untimed(&a), untimed(&b));
 }

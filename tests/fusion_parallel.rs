@@ -114,7 +114,12 @@ fn many_groups_equal_the_reference_and_the_analytic_model_too() {
         .map(|(i, g)| stops_on(&mut rng, g, [120, 0, 80][i]))
         .collect();
     let params = all_params(false);
-    let make = || -> Vec<Vec<GlobalMap>> { grids.iter().map(|g| vec![g.clone(); params.len()]).collect() };
+    let make = || -> Vec<Vec<GlobalMap>> {
+        grids
+            .iter()
+            .map(|g| vec![g.clone(); params.len()])
+            .collect()
+    };
     let groups = |maps: &mut Vec<Vec<GlobalMap>>| -> Vec<Vec<GlobalMap>> {
         let mut refs: Vec<FuseGroup> = maps
             .iter_mut()
@@ -155,7 +160,16 @@ fn many_groups_equal_the_reference_and_the_analytic_model_too() {
     let model = SensorModel::Analytic(analytic);
     let p: Vec<FusionParams> = [FusionRule::Bayes, FusionRule::PimTan]
         .into_iter()
-        .map(|r| FusionParams::new(r, PriorMode::Model, model.prior(), FUSION_EPS, None, model.radius_mm()))
+        .map(|r| {
+            FusionParams::new(
+                r,
+                PriorMode::Model,
+                model.prior(),
+                FUSION_EPS,
+                None,
+                model.radius_mm(),
+            )
+        })
         .collect();
     let mut out = Vec::new();
     for choice in [BackendChoice::Cpu, BackendChoice::CpuRef] {

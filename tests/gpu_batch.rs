@@ -54,9 +54,15 @@ fn runs(rng: &mut ChaCha8Rng) -> Vec<Run> {
         let (grid, clamped) = if i % 3 == 2 {
             (GlobalMap::new(203, 157, 2.5, [-120.0, 37.5]), 0)
         } else {
-            (GlobalMap::new(300, 250, 1.0, [0.0, 0.0]), if i == 4 { 5 } else { 2 })
+            (
+                GlobalMap::new(300, 250, 1.0, [0.0, 0.0]),
+                if i == 4 { 5 } else { 2 },
+            )
         };
-        let (w, h) = (grid.cols as f32 * grid.cell_mm, grid.rows as f32 * grid.cell_mm);
+        let (w, h) = (
+            grid.cols as f32 * grid.cell_mm,
+            grid.rows as f32 * grid.cell_mm,
+        );
         let mut stops = gpu_support::random_stops(rng, n, w, h, 40.0);
         for s in &mut stops {
             s.x_mm += grid.origin_mm[0];
@@ -71,7 +77,11 @@ fn runs(rng: &mut ChaCha8Rng) -> Vec<Run> {
     out
 }
 
-fn fuse_all(mapper: &mut GpuMapper, net: &Network, runs: &[Run]) -> (Vec<Vec<GlobalMap>>, gridfuse::gpu::FuseStats) {
+fn fuse_all(
+    mapper: &mut GpuMapper,
+    net: &Network,
+    runs: &[Run],
+) -> (Vec<Vec<GlobalMap>>, gridfuse::gpu::FuseStats) {
     let mut maps: Vec<Vec<GlobalMap>> = runs
         .iter()
         .map(|r| vec![r.grid.clone(); r.params.len()])
@@ -91,7 +101,12 @@ fn fuse_all(mapper: &mut GpuMapper, net: &Network, runs: &[Run]) -> (Vec<Vec<Glo
 
 /// max |Δp|, mean |Δp| over observed cells, the decisions' agreement; unobserved
 /// cells must be untouched.
-fn compare(cpu: &GlobalMap, gpu: &GlobalMap, rule: FusionRule, stops: &[MapStop]) -> (f32, f64, f64) {
+fn compare(
+    cpu: &GlobalMap,
+    gpu: &GlobalMap,
+    rule: FusionRule,
+    stops: &[MapStop],
+) -> (f32, f64, f64) {
     let seen = observed_mask(cpu, ISM_RADIUS_MM, stops);
     let (pc, pg) = (cpu.probabilities(rule), gpu.probabilities(rule));
     let (mut max, mut sum, mut same, mut n) = (0.0f32, 0.0f64, 0usize, 0usize);
@@ -129,7 +144,11 @@ fn batched_groups_equal_the_cpu_reference() {
     assert_eq!(stats.batches, 3, "{stats:?}");
     assert!(stats.dispatches <= 300 + 250 + 300, "{stats:?}");
     let n_maps: usize = runs.iter().map(|r| r.params.len()).sum();
-    assert_eq!(stats.cell_updates, stats.network_evals * 5, "{stats:?} ({n_maps} maps)");
+    assert_eq!(
+        stats.cell_updates,
+        stats.network_evals * 5,
+        "{stats:?} ({n_maps} maps)"
+    );
     for (ri, (run, got)) in runs.iter().zip(&maps).enumerate() {
         for (p, g) in run.params.iter().zip(got) {
             let mut cpu = run.grid.clone();
@@ -169,7 +188,10 @@ fn split_batches_and_submits_change_nothing() {
     assert!(sb.submits > sa.submits, "{sa:?} vs {sb:?}");
     assert_eq!(sa.cell_updates, sb.cell_updates);
     for (x, y) in a.iter().flatten().zip(b.iter().flatten()) {
-        assert!(x.sum == y.sum, "splitting a batch must not change a single bit");
+        assert!(
+            x.sum == y.sum,
+            "splitting a batch must not change a single bit"
+        );
     }
 }
 
@@ -222,7 +244,10 @@ fn a_group_beyond_the_memory_bound_is_refused() {
     mapper.max_gpu_bytes = 1 << 20;
     let mut map = GlobalMap::new(800, 800, 1.0, [0.0, 0.0]);
     let p = variants(0)[0];
-    let e = mapper.fuse(&mut map, &net, &p, &stops).unwrap_err().to_string();
+    let e = mapper
+        .fuse(&mut map, &net, &p, &stops)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("--max-gpu-mb"), "{e}");
 }
 
@@ -267,8 +292,16 @@ fn four_boxes_fusion_all_in_a_batch_equals_the_cpu() {
             .fuse_groups(
                 &model.network,
                 &mut [
-                    FuseGroup { maps: &mut a, params: &params, stops: &stops },
-                    FuseGroup { maps: &mut b, params: &params, stops: &reversed },
+                    FuseGroup {
+                        maps: &mut a,
+                        params: &params,
+                        stops: &stops,
+                    },
+                    FuseGroup {
+                        maps: &mut b,
+                        params: &params,
+                        stops: &reversed,
+                    },
                 ],
             )
             .unwrap();
@@ -277,7 +310,11 @@ fn four_boxes_fusion_all_in_a_batch_equals_the_cpu() {
             fuse_stops_multi_par(&mut cpu, &model.network, &params, run);
             for ((p, c), g) in params.iter().zip(&cpu).zip(got) {
                 let (max, mean, agree) = compare(c, g, p.rule, run);
-                let what = format!("four_boxes {} prior {} clamp {clamp:?}", p.rule, p.j_prior != 0.0);
+                let what = format!(
+                    "four_boxes {} prior {} clamp {clamp:?}",
+                    p.rule,
+                    p.j_prior != 0.0
+                );
                 eprintln!("{what}: max |Δp| {max:.2e} mean {mean:.2e} agree {agree:.6}");
                 assert!(max <= 1e-3, "{what}: max |Δp| {max}");
                 assert!(mean <= 1e-5, "{what}: mean |Δp| {mean}");

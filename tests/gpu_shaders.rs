@@ -5,7 +5,7 @@ use std::mem::{offset_of, size_of};
 
 use gridfuse::gpu::layout::{
     kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuDispatch, GpuStop, Kernel,
-    VariantParams, SHARED_SOURCES,
+    SHARED_SOURCES,
 };
 
 /// Parses and validates one kernel; on failure, an error naming file and line.
@@ -97,7 +97,6 @@ struct RustLayout {
 
 fn rust_layouts() -> Vec<RustLayout> {
     let pad = offset_of!(FuseParams, _pad);
-    let vpad = offset_of!(VariantParams, _pad);
     vec![
         RustLayout {
             wgsl_name: "FuseParams",
@@ -114,20 +113,6 @@ fn rust_layouts() -> Vec<RustLayout> {
                 ("_pad0", pad),
                 ("_pad1", pad + 4),
                 ("_pad2", pad + 8),
-            ],
-        },
-        RustLayout {
-            wgsl_name: "VariantParams",
-            size: size_of::<VariantParams>(),
-            members: vec![
-                ("eps", offset_of!(VariantParams, eps)),
-                ("j_prior", offset_of!(VariantParams, j_prior)),
-                ("clamp_lo", offset_of!(VariantParams, clamp_lo)),
-                ("clamp_hi", offset_of!(VariantParams, clamp_hi)),
-                ("k", offset_of!(VariantParams, k)),
-                ("_pad0", vpad),
-                ("_pad1", vpad + 4),
-                ("_pad2", vpad + 8),
             ],
         },
         RustLayout {

@@ -107,8 +107,7 @@ pub fn is_folder_name(s: &str) -> bool {
         && s.len() <= 100
         && !s.starts_with('.')
         && !s.starts_with('-')
-        && s
-            .bytes()
+        && s.bytes()
             .all(|b| b.is_ascii_alphanumeric() || matches!(b, b'.' | b'_' | b'-'))
 }
 
@@ -173,7 +172,10 @@ fn to_argv(
             continue;
         }
         if !allowed.contains(k) {
-            return Err((k.clone(), format!("unknown key (known: {})", allowed.join(", "))));
+            return Err((
+                k.clone(),
+                format!("unknown key (known: {})", allowed.join(", ")),
+            ));
         }
         let flag = format!("--{}", k.replace('_', "-"));
         if let Value::Bool(b) = v {
@@ -227,8 +229,8 @@ fn parse_job(
             return Err(err(
                 "id",
                 format!(
-                    "{s:?} is not a folder name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"
-                ),
+                "{s:?} is not a folder name (1-100 of A-Z a-z 0-9 . _ -, not starting with . or -)"
+            ),
             ))
         }
         Some(v) => return Err(err("id", format!("expected a string, got {v}"))),
@@ -239,7 +241,10 @@ fn parse_job(
         if !JOB_KEYS.contains(&k.as_str()) && !sim_keys.contains(k) {
             let mut known: Vec<String> = JOB_KEYS.iter().map(|s| s.to_string()).collect();
             known.extend(sim_keys.iter().cloned());
-            return Err(err(k, format!("unknown job key (known: {})", known.join(", "))));
+            return Err(err(
+                k,
+                format!("unknown job key (known: {})", known.join(", ")),
+            ));
         }
     }
     let path_of = |key: &str| -> Result<Option<PathBuf>> {
@@ -277,7 +282,8 @@ fn parse_job(
             if let Some(w) = path_of("world")? {
                 argv.push(format!("--world={}", w.display()));
             }
-            let parsed = RunParser::try_parse_from(&argv).map_err(|e| err("job", clap_message(&e)))?;
+            let parsed =
+                RunParser::try_parse_from(&argv).map_err(|e| err("job", clap_message(&e)))?;
             parsed.run.check().map_err(|e| err("job", e.to_string()))?;
             JobSource::Simulate(Box::new(parsed.run))
         }
@@ -405,14 +411,7 @@ fn json_lines_jobs(text: &str, path: &Path) -> Result<Vec<(usize, Map<String, Va
                     format!("expected a JSON object, got {v}"),
                 ))
             }
-            Err(e) => {
-                return Err(Error::parse(
-                    path,
-                    line,
-                    "job",
-                    format!("not JSON: {e}"),
-                ))
-            }
+            Err(e) => return Err(Error::parse(path, line, "job", format!("not JSON: {e}"))),
         }
     }
     Ok(out)
@@ -420,9 +419,7 @@ fn json_lines_jobs(text: &str, path: &Path) -> Result<Vec<(usize, Map<String, Va
 
 fn toml_jobs(text: &str, path: &Path) -> Result<Vec<(usize, Map<String, Value>)>> {
     let table: toml::Table = toml::from_str(text).map_err(|e| {
-        let line = e
-            .span()
-            .map_or(1, |s| crate::error::line_of(text, s.start));
+        let line = e.span().map_or(1, |s| crate::error::line_of(text, s.start));
         Error::parse(path, line, "toml", e.message().to_string())
     })?;
     if let Some(k) = table.keys().find(|k| k.as_str() != "job") {
@@ -446,14 +443,7 @@ fn toml_jobs(text: &str, path: &Path) -> Result<Vec<(usize, Map<String, Value>)>
     let jobs = match table.get("job") {
         None => return Ok(Vec::new()),
         Some(toml::Value::Array(a)) => a.clone(),
-        Some(_) => {
-            return Err(Error::parse(
-                path,
-                1,
-                "job",
-                "expected [[job]] tables",
-            ))
-        }
+        Some(_) => return Err(Error::parse(path, 1, "job", "expected [[job]] tables")),
     };
     jobs.into_iter()
         .enumerate()
@@ -496,7 +486,13 @@ mod tests {
         }
         assert!(!v.contains(&"backend".to_string()));
         let s = simulation_keys();
-        for k in ["world", "seed", "stops", "steps_per_stop", "nominal_odometry"] {
+        for k in [
+            "world",
+            "seed",
+            "stops",
+            "steps_per_stop",
+            "nominal_odometry",
+        ] {
             assert!(s.contains(&k.to_string()), "{k} missing from {s:?}");
         }
     }
@@ -541,17 +537,49 @@ mod tests {
     #[test]
     fn errors_name_line_and_key() {
         let cases = [
-            ("{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"cell\": 1}]}", "variants[0].cell", "unknown key"),
-            ("{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"cell_mm\": \"big\"}]}", "variants[0]", "big"),
-            ("{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"cell_mm\": -1}]}", "variants[0]", "--cell-mm"),
-            ("{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"fusion\": \"nope\"}]}", "variants[0]", "nope"),
-            ("{\"id\": \"a\", \"log\": \"x\", \"seed\": 3}", "seed", "recorded log"),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"cell\": 1}]}",
+                "variants[0].cell",
+                "unknown key",
+            ),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"cell_mm\": \"big\"}]}",
+                "variants[0]",
+                "big",
+            ),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"cell_mm\": -1}]}",
+                "variants[0]",
+                "--cell-mm",
+            ),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"fusion\": \"nope\"}]}",
+                "variants[0]",
+                "nope",
+            ),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"seed\": 3}",
+                "seed",
+                "recorded log",
+            ),
             ("{\"id\": \"../x\", \"log\": \"x\"}", "id", "folder name"),
             ("{\"log\": \"x\"}", "id", "missing"),
             ("{\"id\": \"a\"}", "log", "needs a log"),
-            ("{\"id\": \"a\", \"log\": \"x\", \"colour\": 1}", "colour", "unknown job key"),
-            ("{\"id\": \"a\", \"log\": \"x\", \"variants\": [{}, {\"label\": \"0\"}]}", "variants[1].label", "both write"),
-            ("{\"id\": \"a\", \"world\": \"w\", \"stops\": \"many\"}", "job", "many"),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"colour\": 1}",
+                "colour",
+                "unknown job key",
+            ),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{}, {\"label\": \"0\"}]}",
+                "variants[1].label",
+                "both write",
+            ),
+            (
+                "{\"id\": \"a\", \"world\": \"w\", \"stops\": \"many\"}",
+                "job",
+                "many",
+            ),
             ("{\"id\": \"a\", \"log\": \"x\"", "job", "not JSON"),
         ];
         for (line, field, msg) in cases {
@@ -575,9 +603,12 @@ mod tests {
         assert_eq!(m.jobs.len(), 2);
         assert_eq!(m.jobs[0].variants[0].args.fusion, "all");
         assert_eq!((m.jobs[0].line, m.jobs[1].line), (1, 8));
-        let e = Manifest::parse("[[job]]\nid = \"a\"\nlog = \"x\"\nbogus = 1\n", Path::new("m.toml"))
-            .unwrap_err()
-            .to_string();
+        let e = Manifest::parse(
+            "[[job]]\nid = \"a\"\nlog = \"x\"\nbogus = 1\n",
+            Path::new("m.toml"),
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.starts_with("m.toml:1: bogus:"), "{e}");
     }
 }

@@ -173,8 +173,8 @@ fn remove_stale_temporaries(dir: &Path) {
     };
     for e in entries.flatten() {
         let name = e.file_name().to_string_lossy().into_owned();
-        let ours = name.starts_with('.')
-            && [".part", ".old", ".tmp"].iter().any(|t| name.contains(t));
+        let ours =
+            name.starts_with('.') && [".part", ".old", ".tmp"].iter().any(|t| name.contains(t));
         if ours {
             let p = e.path();
             let _ = if p.is_dir() {
@@ -270,7 +270,10 @@ impl BatchRunner {
             wall_s: 0.0,
         };
         for &j in jobs {
-            match (!self.config.force).then(|| self.finished_rows(j)).flatten() {
+            match (!self.config.force)
+                .then(|| self.finished_rows(j))
+                .flatten()
+            {
                 Some(done) => {
                     rows.extend(done);
                     report.jobs_skipped += 1;
@@ -300,10 +303,7 @@ impl BatchRunner {
                     report.jobs_ok += 1;
                 }
             }
-            let maps = chunk_rows
-                .iter()
-                .filter(|r| r.status == Status::Ok)
-                .count();
+            let maps = chunk_rows.iter().filter(|r| r.status == Status::Ok).count();
             report.maps += maps;
             rows.extend(chunk_rows);
             crate::batch::summary::sort_rows(&mut rows);
@@ -324,9 +324,9 @@ impl BatchRunner {
         for j in chunk {
             for v in &j.variants {
                 let key = ModelKey::of(v);
-                self.models
-                    .entry(key)
-                    .or_insert_with(|| v.args.load_model().map(Arc::new).map_err(|e| e.to_string()));
+                self.models.entry(key).or_insert_with(|| {
+                    v.args.load_model().map(Arc::new).map_err(|e| e.to_string())
+                });
             }
         }
     }
@@ -431,7 +431,9 @@ impl BatchRunner {
                 let o = &v.options;
                 let joins = plans[first_plan..].iter().position(|p| {
                     let (mv, _, _) = p.members[0];
-                    let Ok(m) = &job.variants[mv] else { return false };
+                    let Ok(m) = &job.variants[mv] else {
+                        return false;
+                    };
                     p.model_key == v.model_key
                         && grid_key(&m.options) == grid_key(o)
                         && m.options.stop_policy() == o.stop_policy()
@@ -449,8 +451,7 @@ impl BatchRunner {
                         plans.last_mut().expect("just pushed")
                     }
                 };
-                plan.members
-                    .push((vi, plan.maps.len(), params.len()));
+                plan.members.push((vi, plan.maps.len(), params.len()));
                 for p in params {
                     plan.maps
                         .push(GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm));
@@ -759,8 +760,8 @@ fn metrics(r: &MapResult) -> std::collections::BTreeMap<String, Value> {
         Ok(Value::Object(o)) => o.into_iter().collect(),
         _ => Default::default(),
     };
-    let all_free = (m.observed_cells > 0)
-        .then(|| m.observed_free_cells as f64 / m.observed_cells as f64);
+    let all_free =
+        (m.observed_cells > 0).then(|| m.observed_free_cells as f64 / m.observed_cells as f64);
     out.insert("all_free_accuracy".into(), all_free.into());
     out
 }

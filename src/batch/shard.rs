@@ -159,7 +159,10 @@ mod tests {
             Shard::resolve(Some("2/5"), None, &none).unwrap(),
             Some(Shard { index: 2, count: 5 })
         );
-        let slurm = env_of(&[("SLURM_ARRAY_TASK_ID", "3"), ("SLURM_ARRAY_TASK_COUNT", "4")]);
+        let slurm = env_of(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ]);
         assert_eq!(
             Shard::resolve(None, None, &slurm).unwrap(),
             Some(Shard { index: 3, count: 4 })
@@ -194,7 +197,10 @@ mod tests {
         }
         assert!(Shard::resolve(Some("1/3"), Some(4), &none).is_err());
         assert!(Shard::resolve(None, Some(4), &none).is_err());
-        let bad = env_of(&[("SLURM_ARRAY_TASK_ID", "9"), ("SLURM_ARRAY_TASK_COUNT", "4")]);
+        let bad = env_of(&[
+            ("SLURM_ARRAY_TASK_ID", "9"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ]);
         assert!(Shard::resolve(None, None, &bad).is_err());
     }
 

@@ -225,10 +225,7 @@ impl SummaryRow {
         keys.extend(TIMING_FIELDS);
         let parts: Vec<String> = keys
             .into_iter()
-            .filter_map(|k| {
-                o.get(k)
-                    .map(|v| format!("{}:{v}", Value::from(k)))
-            })
+            .filter_map(|k| o.get(k).map(|v| format!("{}:{v}", Value::from(k))))
             .collect();
         format!("{{{}}}", parts.join(","))
     }
@@ -267,15 +264,7 @@ fn csv_field(v: &Value) -> String {
 
 /// The CSV columns: the row's fixed keys, the facts, the metrics, the timings.
 pub fn csv_columns() -> Vec<&'static str> {
-    let mut c = vec![
-        "job",
-        "id",
-        "variant",
-        "map",
-        "status",
-        "error",
-        "out",
-    ];
+    let mut c = vec!["job", "id", "variant", "map", "status", "error", "out"];
     c.extend(FACT_COLUMNS);
     c.extend(METRIC_COLUMNS);
     c.extend(TIMING_FIELDS);
@@ -437,7 +426,9 @@ mod tests {
             assert_eq!(SummaryRow::from_json(&r.to_json()).unwrap(), r);
             let line: Value = serde_json::from_str(&r.to_json_line()).unwrap();
             assert_eq!(line, r.to_json());
-            assert!(r.to_json_line().starts_with("{\"job\":3,\"id\":\"j3\",\"variant\":\"0\","));
+            assert!(r
+                .to_json_line()
+                .starts_with("{\"job\":3,\"id\":\"j3\",\"variant\":\"0\","));
         }
     }
 
@@ -455,14 +446,27 @@ mod tests {
     #[test]
     fn merge_needs_every_shard_and_sorts() {
         let dir = tempfile::tempdir().unwrap();
-        write_summary(dir.path(), "summary-shard-1-of-2", &[row(1, Status::Ok), row(3, Status::Failed)]).unwrap();
+        write_summary(
+            dir.path(),
+            "summary-shard-1-of-2",
+            &[row(1, Status::Ok), row(3, Status::Failed)],
+        )
+        .unwrap();
         let e = merge_shards(dir.path()).unwrap_err().to_string();
         assert!(e.contains("summary-shard-0-of-2.jsonl"), "{e}");
-        write_summary(dir.path(), "summary-shard-0-of-2", &[row(0, Status::Ok), row(2, Status::Skipped)]).unwrap();
+        write_summary(
+            dir.path(),
+            "summary-shard-0-of-2",
+            &[row(0, Status::Ok), row(2, Status::Skipped)],
+        )
+        .unwrap();
         let r = merge_shards(dir.path()).unwrap();
         assert_eq!((r.shards, r.rows, r.failed), (2, 4, 1));
         let merged = read_jsonl(&dir.path().join("summary.jsonl")).unwrap();
-        assert_eq!(merged.iter().map(|r| r.job).collect::<Vec<_>>(), [0, 1, 2, 3]);
+        assert_eq!(
+            merged.iter().map(|r| r.job).collect::<Vec<_>>(),
+            [0, 1, 2, 3]
+        );
         write_summary(dir.path(), "summary-shard-0-of-3", &[row(0, Status::Ok)]).unwrap();
         assert!(merge_shards(dir.path()).is_err());
     }

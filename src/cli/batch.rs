@@ -66,7 +66,9 @@ pub fn run(a: Args) -> Result<i32> {
         return Err(Error::Usage("--max-gpu-mb must be at least 1".into()));
     }
     let manifest = Manifest::load(&a.manifest)?;
-    let shard = Shard::resolve(a.shard.as_deref(), a.shard_count, &|k| std::env::var(k).ok())?;
+    let shard = Shard::resolve(a.shard.as_deref(), a.shard_count, &|k| {
+        std::env::var(k).ok()
+    })?;
     let jobs: Vec<_> = manifest
         .jobs
         .iter()

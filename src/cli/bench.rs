@@ -254,7 +254,10 @@ pub fn run(a: Args) -> Result<()> {
         v.push((FusionRule::Bayes, PriorMode::None));
         v
     } else {
-        vec![(a.fusion.parse::<FusionRule>().map_err(Error::Usage)?, PriorMode::Model)]
+        vec![(
+            a.fusion.parse::<FusionRule>().map_err(Error::Usage)?,
+            PriorMode::Model,
+        )]
     };
     let params: Vec<FusionParams> = variants
         .iter()
@@ -336,7 +339,10 @@ pub fn run(a: Args) -> Result<()> {
             } else {
                 let (s_s, _, ()) = best_of(runs, &start(n_single), |m| {
                     for (i, mi) in m.iter_mut().enumerate() {
-                        gpu.fuse_groups(&net, &mut groups(std::slice::from_mut(mi), &params, &stops[i..=i]))?;
+                        gpu.fuse_groups(
+                            &net,
+                            &mut groups(std::slice::from_mut(mi), &params, &stops[i..=i]),
+                        )?;
                     }
                     Ok(())
                 })?;
@@ -358,7 +364,8 @@ pub fn run(a: Args) -> Result<()> {
     };
 
     let rule_name = if a.fusion == "all" {
-        "all (bayes, pim-tan, pim-odds, pim-power, bayes-plain-prior; one network evaluation)".to_string()
+        "all (bayes, pim-tan, pim-odds, pim-power, bayes-plain-prior; one network evaluation)"
+            .to_string()
     } else {
         params[0].rule.name().to_string()
     };
@@ -441,11 +448,17 @@ pub fn run(a: Args) -> Result<()> {
     }
     println!(
         "{}",
-        cpu.line(&format!("CPU, {threads} threads:"), "; fusion::cpu_mapper::fuse_groups")
+        cpu.line(
+            &format!("CPU, {threads} threads:"),
+            "; fusion::cpu_mapper::fuse_groups"
+        )
     );
     println!(
         "{}",
-        cpu_ref.line("CPU reference, 1 thread:", "; fusion::cpu_mapper::fuse_stops_multi")
+        cpu_ref.line(
+            "CPU reference, 1 thread:",
+            "; fusion::cpu_mapper::fuse_stops_multi"
+        )
     );
     let mut tail = format!(
         "CPU {threads} threads / reference: {:.2}× ({}bit for bit equal)",

@@ -58,8 +58,11 @@ pub fn map_log(
         world,
     };
     let t0 = std::time::Instant::now();
-    let results = job.run(&selected.stops, backend)?;
+    let maps = job.fuse(&selected.stops, backend)?;
     let secs = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let results = job.finish(&selected.stops, maps)?;
+    let metrics_s = t1.elapsed().as_secs_f64();
     let info = RunInfo {
         log_file,
         log,
@@ -68,7 +71,14 @@ pub fn map_log(
         options: &options,
         model_source: m.model_source(),
     };
+    let t2 = std::time::Instant::now();
     write_outputs(out, &results, &info, world)?;
+    if m.verbose {
+        eprintln!(
+            "gridfuse: fusion {secs:.2} s, metrics {metrics_s:.2} s, output files {:.2} s",
+            t2.elapsed().as_secs_f64()
+        );
+    }
     println!(
         "fused {} of {} stops ({} skipped: saturated, {} repeats) into {}x{} cells of {} mm on {} in {:.2} s -> {}",
         selected.stops.len(),

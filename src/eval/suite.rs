@@ -317,17 +317,15 @@ pub fn run_suite(
         .zip(sims)
         .zip(maps)
         .enumerate()
-        .map(|(i, ((w, s), maps))| {
-            WorldResult {
-                index: i,
-                name: w.name.clone(),
-                kind: w.kind.clone(),
-                seed: cfg.seed.wrapping_add(i as u64),
-                obstacles: w.world.shapes.len(),
-                min_passage_mm: w.min_passage_mm,
-                run: s.facts,
-                maps,
-            }
+        .map(|(i, ((w, s), maps))| WorldResult {
+            index: i,
+            name: w.name.clone(),
+            kind: w.kind.clone(),
+            seed: cfg.seed.wrapping_add(i as u64),
+            obstacles: w.world.shapes.len(),
+            min_passage_mm: w.min_passage_mm,
+            run: s.facts,
+            maps,
         })
         .collect();
     Ok(SuiteReport {

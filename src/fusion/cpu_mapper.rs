@@ -187,7 +187,11 @@ pub fn fuse_stops_multi<M: LocalModel + ?Sized>(
     params: &[FusionParams],
     stops: &[MapStop],
 ) {
-    assert_eq!(maps.len(), params.len(), "fuse_stops_multi: one rule per map");
+    assert_eq!(
+        maps.len(),
+        params.len(),
+        "fuse_stops_multi: one rule per map"
+    );
     let Some((first, rest)) = maps.split_first_mut() else {
         return;
     };
@@ -253,12 +257,17 @@ pub fn fuse_stops_multi_par<M>(
     M: LocalModel + ?Sized,
     M::Stop: Send + Sync,
 {
-    assert_eq!(maps.len(), params.len(), "fuse_stops_multi_par: one rule per map");
+    assert_eq!(
+        maps.len(),
+        params.len(),
+        "fuse_stops_multi_par: one rule per map"
+    );
     let Some(first) = maps.first() else {
         return;
     };
     assert!(
-        maps.iter().all(|m| crate::fusion::group::same_grid(m, first)),
+        maps.iter()
+            .all(|m| crate::fusion::group::same_grid(m, first)),
         "fuse_stops_multi_par: the maps must share one grid"
     );
     let r = params[0].radius_mm;

@@ -54,7 +54,7 @@ use crate::gpu::buffers::{self, GrowBuffer};
 use crate::gpu::context::GpuContext;
 use crate::gpu::layout::{
     fuse_wg_rows, kernel_source, network_overrides, overrides, FuseParams, GpuDispatch, GpuStop,
-    Kernel, VariantParams, FUSE_BAND_ROWS, MAX_VARIANTS, MAX_WORKGROUPS_PER_DIM,
+    Kernel, FUSE_BAND_ROWS, MAX_VARIANTS, MAX_WORKGROUPS_PER_DIM,
 };
 use crate::ism::network::Network;
 
@@ -92,22 +92,39 @@ impl FuseStats {
     }
 }
 
-/// Pipelines are specialised by network weights, per-variant rules and belief clamps.
+/// Pipelines are specialised by network weights and every variant's parameters.
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 struct PipelineKey {
-    rules: Vec<u32>,
-    clamps: Vec<bool>,
+    variants: Vec<u32>,
     weights: Vec<u32>,
 }
 
 impl PipelineKey {
     fn new(net: &Network, params: &[FusionParams]) -> PipelineKey {
         PipelineKey {
-            rules: params.iter().map(|p| p.rule.id()).collect(),
-            clamps: params.iter().map(|p| p.clamp_sum.is_some()).collect(),
+            variants: params_bits(params),
             weights: weight_bits(net),
         }
     }
+}
+
+/// Every variant's parameters as bits (the radius included).
+fn params_bits(params: &[FusionParams]) -> Vec<u32> {
+    let mut k = Vec::with_capacity(params.len() * 8);
+    for p in params {
+        let (lo, hi) = p.clamp_sum.unwrap_or((0.0, 0.0));
+        k.extend([
+            p.rule.id(),
+            p.rule.k().to_bits(),
+            p.j_prior.to_bits(),
+            p.eps.to_bits(),
+            u32::from(p.clamp_sum.is_some()),
+            lo.to_bits(),
+            hi.to_bits(),
+            p.radius_mm.to_bits(),
+        ]);
+    }
+    k
 }
 
 /// Cached pipelines kept at most (a new one beyond this clears the cache).
@@ -133,7 +150,6 @@ pub struct GpuMapper {
     pipelines: HashMap<PipelineKey, wgpu::ComputePipeline>,
     wg_rows: u32,
     params_buf: wgpu::Buffer,
-    variants_buf: wgpu::Buffer,
     /// Dispatch records, one per `dispatch_stride` bytes (the dynamic-offset alignment).
     dispatch_buf: GrowBuffer,
     dispatch_stride: usize,
@@ -216,7 +232,8 @@ impl Unit<'_> {
     }
 }
 
-/// Units fused together share a grid and every variant's parameters, bit for bit.
+/// Units fused together share a grid and every variant's parameters, bit for bit
+/// (one pipeline).
 fn class_key(u: &Unit) -> Vec<u32> {
     let m = &u.maps[0];
     let mut k = vec![
@@ -226,19 +243,7 @@ fn class_key(u: &Unit) -> Vec<u32> {
         m.origin_mm[0].to_bits(),
         m.origin_mm[1].to_bits(),
     ];
-    for p in u.params {
-        let (lo, hi) = p.clamp_sum.unwrap_or((f32::NAN, f32::NAN));
-        k.extend([
-            p.rule.id(),
-            p.rule.k().to_bits(),
-            p.j_prior.to_bits(),
-            p.eps.to_bits(),
-            u32::from(p.clamp_sum.is_some()),
-            lo.to_bits(),
-            hi.to_bits(),
-            p.radius_mm.to_bits(),
-        ]);
-    }
+    k.extend(params_bits(u.params));
     k
 }
 
@@ -261,23 +266,22 @@ impl GpuMapper {
             label: Some("gridfuse.fuse"),
             entries: &[
                 buffers::uniform(0),
-                buffers::uniform(1),
                 wgpu::BindGroupLayoutEntry {
-                    binding: 2,
+                    binding: 1,
                     visibility: wgpu::ShaderStages::COMPUTE,
                     ty: wgpu::BindingType::Buffer {
                         ty: wgpu::BufferBindingType::Uniform,
                         has_dynamic_offset: true,
                         min_binding_size: wgpu::BufferSize::new(
-                            std::mem::size_of::<GpuDispatch>() as u64,
+                            std::mem::size_of::<GpuDispatch>() as u64
                         ),
                     },
                     count: None,
                 },
+                buffers::storage_ro(2),
                 buffers::storage_ro(3),
                 buffers::storage_ro(4),
-                buffers::storage_ro(5),
-                buffers::buffer_entry(6, wgpu::BufferBindingType::Storage { read_only: false }),
+                buffers::buffer_entry(5, wgpu::BufferBindingType::Storage { read_only: false }),
             ],
         });
         let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -292,11 +296,6 @@ impl GpuMapper {
                 ctx,
                 "gridfuse.fuse.params",
                 std::mem::size_of::<FuseParams>() as u64,
-            ),
-            variants_buf: buffers::uniform_buffer(
-                ctx,
-                "gridfuse.fuse.variants",
-                (std::mem::size_of::<VariantParams>() * MAX_VARIANTS) as u64,
             ),
             dispatch_buf: GrowBuffer::new(
                 ctx,
@@ -349,11 +348,19 @@ impl GpuMapper {
             (overrides::FUSE_WG_ROWS.to_string(), f64::from(self.wg_rows)),
         ];
         for (v, p) in params.iter().enumerate() {
-            extra.push((overrides::rule(v), f64::from(p.rule.id())));
-            extra.push((
-                overrides::clamp(v),
-                if p.clamp_sum.is_some() { 1.0 } else { 0.0 },
-            ));
+            let (lo, hi) = p.clamp_sum.unwrap_or((0.0, 0.0));
+            extra.extend([
+                (overrides::rule(v), f64::from(p.rule.id())),
+                (
+                    overrides::clamp(v),
+                    if p.clamp_sum.is_some() { 1.0 } else { 0.0 },
+                ),
+                (overrides::eps(v), f64::from(p.eps)),
+                (overrides::j_prior(v), f64::from(p.j_prior)),
+                (overrides::clamp_lo(v), f64::from(lo)),
+                (overrides::clamp_hi(v), f64::from(hi)),
+                (overrides::k(v), f64::from(p.rule.k())),
+            ]);
         }
         let pipeline = kernel_pipeline(
             &self.ctx,
@@ -394,7 +401,11 @@ impl GpuMapper {
     /// each map the J-sums [`crate::fusion::cpu_mapper::fuse_stops`] gives it alone,
     /// within float rounding. Groups of one grid and one set of rules are fused
     /// together in batches, stop k of every group of a batch in one dispatch.
-    pub fn fuse_groups(&mut self, net: &Network, groups: &mut [FuseGroup<'_>]) -> Result<FuseStats> {
+    pub fn fuse_groups(
+        &mut self,
+        net: &Network,
+        groups: &mut [FuseGroup<'_>],
+    ) -> Result<FuseStats> {
         for (gi, g) in groups.iter().enumerate() {
             check_group(gi, g, net)?;
         }
@@ -403,7 +414,10 @@ impl GpuMapper {
             if g.stops.is_empty() || g.maps.is_empty() || g.maps[0].sum.is_empty() {
                 continue;
             }
-            for (maps, params) in g.maps.chunks_mut(MAX_VARIANTS).zip(g.params.chunks(MAX_VARIANTS))
+            for (maps, params) in g
+                .maps
+                .chunks_mut(MAX_VARIANTS)
+                .zip(g.params.chunks(MAX_VARIANTS))
             {
                 units.push(Unit {
                     maps,
@@ -485,7 +499,7 @@ impl GpuMapper {
         let cells = grid.sum.len();
         let radius = params0[0].radius_mm;
 
-        // Uniforms: the grid and the variants' constants.
+        // The grid (the variants' constants are in the pipeline).
         let fp = FuseParams {
             origin_mm: grid.origin_mm,
             cell_mm: grid.cell_mm,
@@ -499,28 +513,6 @@ impl GpuMapper {
         };
         ctx.queue
             .write_buffer(&self.params_buf, 0, bytemuck::bytes_of(&fp));
-        let mut vp = [VariantParams {
-            eps: 0.0,
-            j_prior: 0.0,
-            clamp_lo: 0.0,
-            clamp_hi: 0.0,
-            k: 1.0,
-            _pad: [0.0; 3],
-        }; MAX_VARIANTS];
-        for (v, p) in params0.iter().enumerate() {
-            let (lo, hi) = p.clamp_sum.unwrap_or((f32::MIN, f32::MAX));
-            vp[v] = VariantParams {
-                eps: p.eps,
-                j_prior: p.j_prior,
-                clamp_lo: lo,
-                clamp_hi: hi,
-                k: p.rule.k(),
-                _pad: [0.0; 3],
-            };
-        }
-        ctx.queue
-            .write_buffer(&self.variants_buf, 0, bytemuck::cast_slice(&vp));
-
         // The maps, one after another (a unit's variants adjacent).
         let mut bases = Vec::with_capacity(units.len());
         let mut total = 0u64;
@@ -545,7 +537,8 @@ impl GpuMapper {
         let steps = units.iter().map(|u| u.stops.len()).max().unwrap_or(0);
         let submit_budget = (self.max_gpu_bytes / 4).clamp(1 << 20, MAX_SUBMIT_BYTES);
         let per_step = slot_bytes(grid, radius) * units.len() as u64;
-        let chunk = ((submit_budget / per_step.max(1)) as usize).clamp(1, self.steps_per_submit.max(1));
+        let chunk =
+            ((submit_budget / per_step.max(1)) as usize).clamp(1, self.steps_per_submit.max(1));
         let shared: Vec<(&[MapStop], usize, u32)> = units
             .iter()
             .zip(&bases)
@@ -625,8 +618,10 @@ impl GpuMapper {
         }
         self.dispatch_buf.write(&ctx, &records)?;
         self.work_buf.write(&ctx, bytemuck::cast_slice(&work))?;
-        self.slots_buf.write(&ctx, bytemuck::cast_slice(&all.stops))?;
-        self.spans_buf.write(&ctx, bytemuck::cast_slice(&all.spans))?;
+        self.slots_buf
+            .write(&ctx, bytemuck::cast_slice(&all.stops))?;
+        self.spans_buf
+            .write(&ctx, bytemuck::cast_slice(&all.spans))?;
         let pipeline = &self.pipelines[key];
         ctx.checked("fusing a batch of stops", || {
             let bind = ctx.device.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -634,19 +629,18 @@ impl GpuMapper {
                 layout: &self.bind_layout,
                 entries: &[
                     bind(0, &self.params_buf),
-                    bind(1, &self.variants_buf),
                     wgpu::BindGroupEntry {
-                        binding: 2,
+                        binding: 1,
                         resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
                             buffer: self.dispatch_buf.buffer(),
                             offset: 0,
                             size: wgpu::BufferSize::new(std::mem::size_of::<GpuDispatch>() as u64),
                         }),
                     },
-                    bind(3, self.work_buf.buffer()),
-                    bind(4, self.slots_buf.buffer()),
-                    bind(5, self.spans_buf.buffer()),
-                    bind(6, self.maps_buf.buffer()),
+                    bind(2, self.work_buf.buffer()),
+                    bind(3, self.slots_buf.buffer()),
+                    bind(4, self.spans_buf.buffer()),
+                    bind(5, self.maps_buf.buffer()),
                 ],
             });
             let mut enc = ctx
@@ -676,7 +670,9 @@ impl GpuMapper {
     fn read_back(&mut self, units: &mut [Unit], total: u64) -> Result<()> {
         let ctx = self.ctx.clone();
         let biggest = units.iter().map(|u| u.bytes()).max().unwrap_or(0);
-        let size = total.min(MAX_READBACK_BYTES.min(self.max_gpu_bytes / 4)).max(biggest);
+        let size = total
+            .min(MAX_READBACK_BYTES.min(self.max_gpu_bytes / 4))
+            .max(biggest);
         let fits = matches!(&self.readback, Some(b) if b.size() >= size);
         if !fits {
             self.readback = Some(buffers::readback_buffer(
@@ -710,7 +706,8 @@ impl GpuMapper {
                 for u in chunk.iter_mut() {
                     for m in u.maps.iter_mut() {
                         let n = m.sum.len() * 4;
-                        m.sum.copy_from_slice(bytemuck::cast_slice(&bytes[off..off + n]));
+                        m.sum
+                            .copy_from_slice(bytemuck::cast_slice(&bytes[off..off + n]));
                         off += n;
                     }
                 }

@@ -96,7 +96,9 @@ impl FromStr for TargetMode {
             "truth" => Ok(TargetMode::Truth),
             "visible" => Ok(TargetMode::Visible),
             "sensed" => Ok(TargetMode::Sensed),
-            _ => Err(format!("unknown target mode {s:?} (truth, visible, sensed)")),
+            _ => Err(format!(
+                "unknown target mode {s:?} (truth, visible, sensed)"
+            )),
         }
     }
 }

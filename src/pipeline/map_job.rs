@@ -6,7 +6,7 @@ use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use crate::fusion::cpu_mapper::observed_mask;
-use crate::fusion::metrics::{map_metrics, MapMetrics};
+use crate::fusion::metrics::{evaluation_region, region_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
 use crate::output::{
@@ -110,6 +110,12 @@ impl MapJob<'_> {
     /// and the stops, so one network evaluation per (cell, stop) updates every map
     /// ([`Backend::fuse_many`]). Metrics are computed in parallel.
     pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
+        let maps = self.fuse(stops, backend)?;
+        self.finish(stops, maps)
+    }
+
+    /// The fusion alone: one J-sum map per variant, in order.
+    pub fn fuse(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<GlobalMap>> {
         let o = &self.options;
         let params: Vec<FusionParams> = o
             .variants
@@ -128,7 +134,7 @@ impl MapJob<'_> {
         let mut maps =
             vec![GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm); o.variants.len()];
         backend.fuse_many(&mut maps, self.model, &params, stops)?;
-        self.finish(stops, maps)
+        Ok(maps)
     }
 
     /// Turns fused maps (one per variant, in order) into results with probabilities
@@ -148,24 +154,25 @@ impl MapJob<'_> {
                 [o.origin_mm[0] as f64, o.origin_mm[1] as f64],
             )
         });
+        // The evaluation region depends on the world and grid only: once for all maps.
+        let region = match (&truth, self.world) {
+            (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
+                Some(start) => Some(evaluation_region(
+                    &t.cells, o.cols, o.rows, start, o.cell_mm,
+                )?),
+                None => None,
+            },
+            _ => None,
+        };
         o.variants
             .par_iter()
             .zip(maps)
             .map(|(&(rule, prior), map)| {
                 let probabilities = map.probabilities(rule);
-                let metrics = match (&truth, self.world) {
-                    (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
-                        Some(start) => Some(map_metrics(
-                            &probabilities,
-                            &t.cells,
-                            o.cols,
-                            o.rows,
-                            start,
-                            o.cell_mm,
-                            &observed,
-                        )?),
-                        None => None,
-                    },
+                let metrics = match (&truth, &region) {
+                    (Some(t), Some(region)) => {
+                        Some(region_metrics(&probabilities, &t.cells, region, &observed))
+                    }
                     _ => None,
                 };
                 Ok(MapResult {
@@ -316,11 +323,14 @@ pub fn write_outputs(
                 image: GreyImage::from_truth(&t.cells, m.cols, m.rows),
             });
         }
-        let mut all = Vec::new();
-        for r in results {
+        // Each map's files in parallel (PNG encoding dominates).
+        results.par_iter().try_for_each(|r| {
             let sub = dir.join(&r.label);
             std::fs::create_dir_all(&sub).map_err(|e| Error::io(&sub, e))?;
-            write_map_files(&sub, r, info)?;
+            write_map_files(&sub, r, info)
+        })?;
+        let mut all = Vec::new();
+        for r in results {
             panels.push(Panel {
                 label: r.label.clone(),
                 image: GreyImage::from_map(&r.probabilities, r.map.cols, r.map.rows),
