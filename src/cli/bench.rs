@@ -137,24 +137,50 @@ pub fn random_stops(seed: u64, n: usize, w_mm: f32, h_mm: f32) -> Vec<MapStop> {
         .collect()
 }
 
+/// CPU seconds this process has used (all threads: the GPU driver's too when the
+/// adapter is a CPU one such as lavapipe); `None` where unknown.
+pub fn process_cpu_s() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        // SAFETY: getrusage writes the struct it is given; zeroed is a valid start.
+        let mut u: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut u) } != 0 {
+            return None;
+        }
+        let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+        Some(tv(u.ru_utime) + tv(u.ru_stime))
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
 /// Best wall time of `runs` calls of `f` on fresh copies of `start` (one vector of
-/// maps per run), seconds, with the last maps made and the last `f` result.
+/// maps per run), seconds, the process CPU seconds of that run, the last maps made
+/// and the last `f` result.
 fn best_of<T>(
     runs: usize,
     start: &[Vec<GlobalMap>],
     mut f: impl FnMut(&mut [Vec<GlobalMap>]) -> Result<T>,
-) -> Result<(f64, Vec<Vec<GlobalMap>>, T)> {
+) -> Result<(f64, Option<f64>, Vec<Vec<GlobalMap>>, T)> {
     let mut best = f64::INFINITY;
+    let mut best_cpu = None;
     let mut last = None;
     for _ in 0..runs.max(1) {
         let mut maps = start.to_vec();
+        let c = process_cpu_s();
         let t = Instant::now();
         let r = f(&mut maps)?;
-        best = best.min(t.elapsed().as_secs_f64());
+        let secs = t.elapsed().as_secs_f64();
+        if secs < best {
+            best = secs;
+            best_cpu = c.zip(process_cpu_s()).map(|(a, b)| b - a);
+        }
         last = Some((maps, r));
     }
     let (maps, r) = last.expect("at least one run");
-    Ok((best, maps, r))
+    Ok((best, best_cpu, maps, r))
 }
 
 /// Map groups over `maps[i]` (one per run) with `params` and run i's stops.
@@ -187,9 +213,10 @@ fn max_dp(a: &[Vec<GlobalMap>], b: &[Vec<GlobalMap>], params: &[FusionParams]) -
     max
 }
 
-/// One timed path: seconds, runs and maps fused, cell updates.
+/// One timed path: seconds (wall and process CPU), runs and maps fused, cell updates.
 struct Timed {
     secs: f64,
+    cpu_s: Option<f64>,
     runs: usize,
     maps: usize,
     updates: f64,
@@ -203,8 +230,11 @@ impl Timed {
         self.updates / self.secs
     }
     fn line(&self, what: &str, extra: &str) -> String {
+        let cpu = self
+            .cpu_s
+            .map_or(String::new(), |c| format!(", {c:.2} CPU-s"));
         format!(
-            "{what:<25} {:>8.3} s  {:>7.2} maps/s  {:.3e} cell updates/s  ({} runs, {} maps{extra})",
+            "{what:<25} {:>8.3} s  {:>7.2} maps/s  {:.3e} cell updates/s  ({} runs, {} maps{cpu}{extra})",
             self.secs,
             self.maps_per_s(),
             self.updates_per_s(),
@@ -286,12 +316,13 @@ pub fn run(a: Args) -> Result<()> {
 
     // The CPU reference on the first run: the baseline, needs no adapter.
     fuse_groups_ref(&net, &mut groups(&mut start(1), &params, &warm));
-    let (ref_s, ref_maps, ()) = best_of(runs, &start(1), |m| {
+    let (ref_s, ref_cpu, ref_maps, ()) = best_of(runs, &start(1), |m| {
         fuse_groups_ref(&net, &mut groups(m, &params, &stops[..1]));
         Ok(())
     })?;
     let cpu_ref = Timed {
         secs: ref_s,
+        cpu_s: ref_cpu,
         runs: 1,
         maps: nv,
         updates: updates_of(1),
@@ -299,12 +330,13 @@ pub fn run(a: Args) -> Result<()> {
     // The parallel CPU on the first runs.
     let n_cpu = a.cpu_maps.unwrap_or(a.batch.min(4)).clamp(1, a.batch);
     fuse_groups(&net, &mut groups(&mut start(1), &params, &warm));
-    let (cpu_s, cpu_maps, ()) = best_of(runs, &start(n_cpu), |m| {
+    let (cpu_s, cpu_cpu, cpu_maps, ()) = best_of(runs, &start(n_cpu), |m| {
         fuse_groups(&net, &mut groups(m, &params, &stops[..n_cpu]));
         Ok(())
     })?;
     let cpu = Timed {
         secs: cpu_s,
+        cpu_s: cpu_cpu,
         runs: n_cpu,
         maps: n_cpu * nv,
         updates: updates_of(n_cpu),
@@ -324,11 +356,12 @@ pub fn run(a: Args) -> Result<()> {
             }
             // Warm-up: the driver compiles the kernel, the buffers grow.
             gpu.fuse_groups(&net, &mut groups(&mut start(1), &params, &warm))?;
-            let (b_s, b_maps, stats) = best_of(runs, &start(a.batch), |m| {
+            let (b_s, b_cpu, b_maps, stats) = best_of(runs, &start(a.batch), |m| {
                 gpu.fuse_groups(&net, &mut groups(m, &params, &stops))
             })?;
             let batched = Timed {
                 secs: b_s,
+                cpu_s: b_cpu,
                 runs: a.batch,
                 maps: a.batch * nv,
                 updates: updates_of(a.batch),
@@ -337,7 +370,7 @@ pub fn run(a: Args) -> Result<()> {
             let single = if a.batch == 1 {
                 None
             } else {
-                let (s_s, _, ()) = best_of(runs, &start(n_single), |m| {
+                let (s_s, s_cpu, _, ()) = best_of(runs, &start(n_single), |m| {
                     for (i, mi) in m.iter_mut().enumerate() {
                         gpu.fuse_groups(
                             &net,
@@ -348,6 +381,7 @@ pub fn run(a: Args) -> Result<()> {
                 })?;
                 Some(Timed {
                     secs: s_s,
+                    cpu_s: s_cpu,
                     runs: n_single,
                     maps: n_single * nv,
                     updates: updates_of(n_single),
@@ -394,8 +428,10 @@ pub fn run(a: Args) -> Result<()> {
         "cpu_threads": threads,
         "cpu_maps": cpu.maps,
         "cpu_s": cpu.secs,
+        "cpu_cpu_s": cpu.cpu_s,
         "cpu_ref_cell_updates_per_s": cpu_ref.updates_per_s(),
         "cpu_ref_s": cpu_ref.secs,
+        "cpu_ref_cpu_s": cpu_ref.cpu_s,
         "cpu_speedup_vs_ref": cpu.updates_per_s() / cpu_ref.updates_per_s(),
         "cpu_equals_ref": cpu_equal,
         "adapter": null,
@@ -435,10 +471,12 @@ pub fn run(a: Args) -> Result<()> {
         j["gpu_maps_per_s"] = batched.maps_per_s().into();
         j["gpu_cell_updates_per_s"] = batched.updates_per_s().into();
         j["gpu_s"] = batched.secs.into();
+        j["gpu_cpu_s"] = batched.cpu_s.into();
         let s = single.as_ref().unwrap_or(batched);
         j["single_map_gpu_maps_per_s"] = s.maps_per_s().into();
         j["single_map_gpu_cell_updates_per_s"] = s.updates_per_s().into();
         j["single_map_gpu_s"] = s.secs.into();
+        j["single_map_gpu_cpu_s"] = s.cpu_s.into();
         j["single_maps"] = s.maps.into();
         j["adapter"] = adapter.clone().into();
         j["dispatches"] = stats.dispatches.into();
