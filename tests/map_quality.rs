@@ -7,7 +7,9 @@ use std::path::Path;
 use gridfuse::fusion::{FusionRule, PriorMode};
 use gridfuse::ism::{Model, SensorModel};
 use gridfuse::pipeline::map_job::{select_stops, MapResult};
-use gridfuse::pipeline::{Backend, MapJob, MapOptions, PoseSource, RepeatPolicy, SaturationPolicy};
+use gridfuse::pipeline::{
+    Backend, MapJob, MapOptions, PoseSource, RepeatPolicy, SaturationPolicy,
+};
 
 fn maps(poses: PoseSource, variants: Vec<(FusionRule, PriorMode)>) -> Vec<MapResult> {
     let (world, log) = common::default_four_boxes_run();

@@ -207,7 +207,7 @@ mod tests {
     #[test]
     fn shards_partition_the_jobs() {
         let n = 4;
-        let mut seen = vec![0; 23];
+        let mut seen = [0; 23];
         for i in 0..n {
             let s = Shard::new(i, n).unwrap();
             for (j, c) in seen.iter_mut().enumerate() {

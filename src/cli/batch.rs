@@ -137,8 +137,8 @@ pub fn run(a: Args) -> Result<i32> {
     if report.jobs_failed == 0 {
         return Ok(0);
     }
-    let mut shown = 0;
-    for r in report.rows.iter().filter(|r| r.status == Status::Failed) {
+    let failed = report.rows.iter().filter(|r| r.status == Status::Failed);
+    for (shown, r) in failed.enumerate() {
         if shown == 5 {
             eprintln!("gridfuse: … (see {stem}.jsonl)");
             break;
@@ -149,7 +149,6 @@ pub fn run(a: Args) -> Result<i32> {
             r.variant,
             r.error.as_deref().unwrap_or("failed")
         );
-        shown += 1;
     }
     Ok(EXIT_JOBS_FAILED)
 }

@@ -156,6 +156,9 @@ pub fn process_cpu_s() -> Option<f64> {
     }
 }
 
+/// What [`best_of`] returns: wall seconds, CPU seconds, the maps, `f`'s result.
+type Best<T> = (f64, Option<f64>, Vec<Vec<GlobalMap>>, T);
+
 /// Best wall time of `runs` calls of `f` on fresh copies of `start` (one vector of
 /// maps per run), seconds, the process CPU seconds of that run, the last maps made
 /// and the last `f` result.
@@ -163,7 +166,7 @@ fn best_of<T>(
     runs: usize,
     start: &[Vec<GlobalMap>],
     mut f: impl FnMut(&mut [Vec<GlobalMap>]) -> Result<T>,
-) -> Result<(f64, Option<f64>, Vec<Vec<GlobalMap>>, T)> {
+) -> Result<Best<T>> {
     let mut best = f64::INFINITY;
     let mut best_cpu = None;
     let mut last = None;

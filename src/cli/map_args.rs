@@ -115,9 +115,7 @@ impl MapArgs {
         match (self.ism, &self.model) {
             (IsmKind::Analytic, _) => "analytic (calibration curve)".into(),
             (IsmKind::Network, Some(p)) => p.display().to_string(),
-            (IsmKind::Network, None) => {
-                format!("built-in {}", crate::ism::model_file::DEFAULT_MODEL_PATH)
-            }
+            (IsmKind::Network, None) => format!("built-in {}", crate::ism::model_file::DEFAULT_MODEL_PATH),
         }
     }
 

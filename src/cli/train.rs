@@ -9,7 +9,6 @@ use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
-use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::ism::trainer::{
     self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES, DEFAULT_MIN_SAMPLES,
 };
@@ -18,6 +17,7 @@ use crate::ism::training_set::{
     self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
     TRAINING_WORLD_PATH,
 };
+use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::world::World;
 use crate::{Error, Result};
 

@@ -88,9 +88,8 @@ pub fn aggregate(r: &SuiteReport, model: &str, rule: &str, floor: &Floor) -> Agg
     let e = entries(r, model, rule);
     let n = e.len().max(1) as f64;
     let mean = |f: &dyn Fn(&MapEntry) -> f64| e.iter().map(|m| f(m)).sum::<f64>() / n;
-    let margin = |m: &MapEntry| {
-        m.quality.metrics.accuracy.unwrap_or(0.0) - m.quality.all_free_accuracy.unwrap_or(1.0)
-    };
+    let margin =
+        |m: &MapEntry| m.quality.metrics.accuracy.unwrap_or(0.0) - m.quality.all_free_accuracy.unwrap_or(1.0);
     let iou = |m: &MapEntry| m.quality.metrics.iou_occupied.unwrap_or(0.0);
     let qualifying: Vec<f64> = e
         .iter()
@@ -102,10 +101,7 @@ pub fn aggregate(r: &SuiteReport, model: &str, rule: &str, floor: &Floor) -> Agg
     let min_iou = e.iter().map(|m| iou(m)).fold(f64::INFINITY, f64::min);
     let mean_iou = mean(&iou);
     let obstacles_below_recall = qualifying.iter().filter(|&&v| v < floor.min_recall).count();
-    let worlds_below_margin = e
-        .iter()
-        .filter(|m| margin(m) < floor.accuracy_margin)
-        .count();
+    let worlds_below_margin = e.iter().filter(|m| margin(m) < floor.accuracy_margin).count();
     let worlds_below_min_iou = e.iter().filter(|m| iou(m) < floor.min_iou).count();
     Aggregate {
         model: model.to_string(),

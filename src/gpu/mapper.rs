@@ -485,7 +485,7 @@ impl GpuMapper {
     fn maps_cap(&self) -> u64 {
         let l = self.ctx.device.limits();
         (self.max_gpu_bytes / 2)
-            .min(u64::from(l.max_storage_buffer_binding_size))
+            .min(l.max_storage_buffer_binding_size)
             .min(l.max_buffer_size)
     }
 

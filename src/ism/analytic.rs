@@ -211,11 +211,7 @@ mod tests {
         s[3] = ir.response_curve(3, 30.0) as f32;
         let st = a.prepare(&s);
         let front = |x: f32| a.eval(&st, x, 0.0, 85.0);
-        assert!(
-            front(50.0) < 0.5,
-            "free in front of the wall: {}",
-            front(50.0)
-        );
+        assert!(front(50.0) < 0.5, "free in front of the wall: {}", front(50.0));
         assert!(front(29.0 + 30.0) > 0.5, "occupied at the wall");
         assert!((front(80.0) - 0.5).abs() < 1e-6, "unknown behind it");
         assert!(a.eval(&st, 0.0, 10.0, 85.0) < 0.5, "under the body: free");

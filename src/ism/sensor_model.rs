@@ -65,9 +65,7 @@ impl FromStr for IsmKind {
         match s {
             "network" => Ok(IsmKind::Network),
             "analytic" => Ok(IsmKind::Analytic),
-            o => Err(format!(
-                "unknown inverse sensor model {o:?} (network, analytic)"
-            )),
+            o => Err(format!("unknown inverse sensor model {o:?} (network, analytic)")),
         }
     }
 }

@@ -96,9 +96,7 @@ impl FromStr for TargetMode {
             "truth" => Ok(TargetMode::Truth),
             "visible" => Ok(TargetMode::Visible),
             "sensed" => Ok(TargetMode::Sensed),
-            _ => Err(format!(
-                "unknown target mode {s:?} (truth, visible, sensed)"
-            )),
+            _ => Err(format!("unknown target mode {s:?} (truth, visible, sensed)")),
         }
     }
 }

@@ -233,10 +233,7 @@ mod tests {
         assert!(r.repeats(&a, &stop(103.0, 102.0, 6.0, 310.0)));
         assert!(!r.repeats(&a, &stop(106.0, 100.0, 0.0, 300.0)), "moved");
         assert!(!r.repeats(&a, &stop(100.0, 100.0, 15.0, 300.0)), "turned");
-        assert!(
-            !r.repeats(&a, &stop(100.0, 100.0, 0.0, 340.0)),
-            "reads otherwise"
-        );
+        assert!(!r.repeats(&a, &stop(100.0, 100.0, 0.0, 340.0)), "reads otherwise");
         // Headings wrap.
         assert!(r.repeats(&stop(0.0, 0.0, 358.0, 0.0), &stop(0.0, 0.0, 2.0, 0.0)));
     }
