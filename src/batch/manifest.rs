@@ -224,6 +224,12 @@ fn parse_job(
 ) -> Result<JobSpec> {
     let err = |field: &str, msg: String| Error::parse(path, line, field, msg);
     let id = match obj.get("id") {
+        Some(Value::String(s)) if s.starts_with("summary.") || s.starts_with("summary-shard-") => {
+            return Err(err(
+                "id",
+                format!("{s:?}: names starting with summary. or summary-shard- are the summaries'"),
+            ))
+        }
         Some(Value::String(s)) if is_folder_name(s) => s.clone(),
         Some(Value::String(s)) => {
             return Err(err(
@@ -563,6 +569,11 @@ mod tests {
                 "recorded log",
             ),
             ("{\"id\": \"../x\", \"log\": \"x\"}", "id", "folder name"),
+            (
+                "{\"id\": \"summary.csv\", \"log\": \"x\"}",
+                "id",
+                "summaries",
+            ),
             ("{\"log\": \"x\"}", "id", "missing"),
             ("{\"id\": \"a\"}", "log", "needs a log"),
             (

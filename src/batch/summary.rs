@@ -293,6 +293,22 @@ pub fn write_summary(dir: &Path, stem: &str, rows: &[SummaryRow]) -> Result<()> 
     crate::output::write_bytes(dir.join(format!("{stem}.csv")), to_csv(rows).as_bytes())
 }
 
+/// Removes what a killed run may have left of `DIR/STEM.jsonl` and `DIR/STEM.csv`:
+/// their hidden temporaries (`.STEM.jsonl.tmpXXXXXX`, …). Only this stem's, so shards
+/// writing into one folder leave each other's alone.
+pub fn remove_stale_temporaries(dir: &Path, stem: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let prefixes = [format!(".{stem}.jsonl.tmp"), format!(".{stem}.csv.tmp")];
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if prefixes.iter().any(|p| name.starts_with(p.as_str())) {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
+}
+
 /// Reads a `summary*.jsonl` file.
 pub fn read_jsonl(path: &Path) -> Result<Vec<SummaryRow>> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;

@@ -9,7 +9,7 @@ use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::batch::runner::DEFAULT_JOBS_AT_ONCE;
-use crate::batch::summary::{write_summary, Status};
+use crate::batch::summary::{remove_stale_temporaries, write_summary, Status};
 use crate::batch::{BatchConfig, BatchRunner, Manifest, Shard};
 use crate::pipeline::{Backend, BackendChoice};
 use crate::{Error, Result};
@@ -75,6 +75,7 @@ pub fn run(a: Args) -> Result<i32> {
         .filter(|j| shard.is_none_or(|s| s.owns(j.index)))
         .collect();
     let stem = Shard::summary_stem(shard);
+    remove_stale_temporaries(&a.out, &stem);
     let mut backend = Backend::open(a.backend, a.verbose)?;
     backend.set_max_gpu_bytes(a.max_gpu_mb.saturating_mul(1 << 20));
     let backend_name = backend.describe();
