@@ -478,16 +478,9 @@ impl BatchRunner {
             let idx: Vec<usize> = (0..plans.len())
                 .filter(|&i| plans[i].model_key == *key)
                 .collect();
-            let stops_of = |p: &GroupPlan| -> &[MapStop] {
-                let (vi, _, _) = p.members[0];
-                match &ready[p.job].variants[vi] {
-                    Ok(v) => &v.selected.stops,
-                    Err(_) => &[],
-                }
-            };
             let weights: Vec<f64> = idx
                 .iter()
-                .map(|&i| (plans[i].maps.len() * stops_of(&plans[i]).len()) as f64)
+                .map(|&i| (plans[i].maps.len() * plan_stops(&ready, &plans[i]).len()) as f64)
                 .collect();
             let total: f64 = weights.iter().sum::<f64>().max(1.0);
             let t = Instant::now();
@@ -497,11 +490,7 @@ impl BatchRunner {
                     if p.model_key != *key {
                         continue;
                     }
-                    let (vi, _, _) = p.members[0];
-                    let stops: &[MapStop] = match &ready[p.job].variants[vi] {
-                        Ok(v) => &v.selected.stops,
-                        Err(_) => &[],
-                    };
+                    let stops = plan_stops(&ready, p);
                     groups.push(FuseGroup {
                         maps: &mut p.maps,
                         params: &p.params,
@@ -601,6 +590,16 @@ impl BatchRunner {
             rows.extend(jr);
         }
         Ok((rows, fusion_s))
+    }
+}
+
+/// The stops a group fuses: its first member's selection (every member has the same
+/// stop policy, hence the same stops).
+fn plan_stops<'r>(ready: &'r [ReadyJob], p: &GroupPlan) -> &'r [MapStop] {
+    let (vi, _, _) = p.members[0];
+    match &ready[p.job].variants[vi] {
+        Ok(v) => &v.selected.stops,
+        Err(_) => &[],
     }
 }
 

@@ -428,24 +428,21 @@ impl GpuMapper {
         }
         // Classes in order of first appearance; a stable sort keeps each one's order.
         let mut keys: Vec<Vec<u32>> = Vec::new();
+        let mut class_sizes: Vec<usize> = Vec::new();
         let mut class_of: Vec<usize> = Vec::with_capacity(units.len());
         for u in &units {
             let k = class_key(u);
             let i = keys.iter().position(|x| *x == k).unwrap_or_else(|| {
                 keys.push(k);
+                class_sizes.push(0);
                 keys.len() - 1
             });
+            class_sizes[i] += 1;
             class_of.push(i);
         }
         let mut order: Vec<(usize, Unit)> = class_of.into_iter().zip(units).collect();
         order.sort_by_key(|(c, _)| *c);
         let mut units: Vec<Unit> = order.into_iter().map(|(_, u)| u).collect();
-        let class_sizes: Vec<usize> = (0..keys.len())
-            .map(|c| {
-                let key = &keys[c];
-                units.iter().filter(|u| class_key(u) == *key).count()
-            })
-            .collect();
         let cap = self.maps_cap();
         let mut stats = FuseStats::default();
         let mut rest: &mut [Unit] = &mut units;
@@ -567,7 +564,6 @@ impl GpuMapper {
             stats.add(&s);
             k0 = k1;
         }
-        stats.batches = 1;
         self.read_back(units, total)?;
         Ok(stats)
     }
