@@ -35,8 +35,10 @@
 //! - the same kernel fusing one map at a time: 0.378 (1000 dispatches of one map
 //!   each, about 65 µs of driver overhead apiece on lavapipe, paid per map);
 //! - one network evaluation for several maps: 5 variants (the four rules and
-//!   plain-prior Bayes) cost 0.82, 2.3 times one, not 5 (each further variant
-//!   adds its J, clamp and a map read and write per cell, ~0.1);
+//!   plain-prior Bayes) cost 0.68 against 0.36 for one, not 5 times (each further
+//!   variant adds its J, clamp and a gathered read and scattered write per cell;
+//!   with J = p they still cost 0.66: the memory operations dominate); 0.82 with
+//!   the variants' constants in a uniform array instead of pipeline constants;
 //! - the map in a storage buffer: 0.65, against 0.72 as an r32float storage
 //!   texture (issue 6: an image access adds per-lane texel addressing; the buffer
 //!   is also `GlobalMap::sum` byte for byte, no row padding on the way back).
