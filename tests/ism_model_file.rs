@@ -27,7 +27,6 @@ fn the_shipped_model_is_valid_and_says_how_it_was_trained() {
     let t = &m.trained;
     for key in [
         "seed",
-        "world",
         "targets",
         "patterns",
         "mse",
@@ -36,8 +35,25 @@ fn the_shipped_model_is_valid_and_says_how_it_was_trained() {
     ] {
         assert!(t.get(key).is_some(), "trained.{key} missing");
     }
-    assert!(matches!(m.target_mode(), Some("truth" | "visible")));
-    assert_eq!(t["patterns"], 78 * 72);
+    assert!(matches!(
+        m.target_mode(),
+        Some("truth" | "visible" | "sensed")
+    ));
+    // Trained in generated worlds, its fusion reference calibrated on others.
+    assert!(t["worlds"].as_str().unwrap().starts_with("generated: 80"));
+    let r = m.fusion_reference.expect("a calibrated fusion reference");
+    assert!(r > m.prior && r < 0.5, "p_ref {r}");
+    assert_eq!(
+        t["calibration"]["fusion_reference"].as_f64().unwrap() as f32,
+        r
+    );
+    // The paper-setup model: one world, 78 positions × 72 headings, no reference.
+    let paper = Model::builtin("paper").unwrap();
+    paper.validate().unwrap();
+    assert_eq!(paper.trained["patterns"], 78 * 72);
+    assert_eq!(paper.trained["world"], "fixtures/worlds/training.toml");
+    assert_eq!(paper.fusion_reference, None);
+    assert_eq!(paper.reference(), paper.prior);
     // The recorded prior is the targets' occupied share.
     let share = t["occupied_share"].as_f64().unwrap();
     assert_eq!(share as f32, m.prior);
@@ -76,10 +92,11 @@ fn any_f32_weight_survives_save_and_load() {
     for _ in 0..200 {
         for row in m.network.w1.iter_mut() {
             for w in row.iter_mut() {
-                // Random finite bit patterns: every exponent, subnormals included.
+                // Random finite bit patterns within the weight limit (±1e4): every
+                // exponent up to 2^13, subnormals included.
                 *w = loop {
                     let v = f32::from_bits(rng.gen::<u32>());
-                    if v.is_finite() {
+                    if v.is_finite() && f64::from(v.abs()) <= gridfuse::limits::MAX_WEIGHT {
                         break v;
                     }
                 };
@@ -246,6 +263,16 @@ fn unknown_format_bad_radius_and_prior_are_clear_errors() {
         &edited(|v| v["prior"] = 1.5.into()),
         "prior",
         "strictly between 0 and 1",
+    );
+    assert_err(
+        &edited(|v| v["fusion_reference"] = 1.0.into()),
+        "fusion_reference",
+        "strictly between 0 and 1",
+    );
+    assert_err(
+        &edited(|v| v["fusion_reference"] = "high".into()),
+        "fusion_reference",
+        "",
     );
     assert_err(
         &edited(|v| v["trained"] = "yesterday".into()),

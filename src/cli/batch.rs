@@ -17,13 +17,13 @@ use crate::{Error, Result};
 /// Exit status when the batch ran but some jobs failed.
 pub const EXIT_JOBS_FAILED: i32 = 2;
 
-/// Maps every job of a manifest: each job's variants to OUT/<id>/<variant>/ (the
+/// Maps every job of a manifest: each job's variants to `OUT/ID/VARIANT/` (the
 /// folder `map --out` writes), one summary row per job × variant × map. Jobs whose
 /// complete output exists are skipped, so a killed batch resumes; exit status 2
 /// when some jobs failed (see the summary's `error` column).
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// The manifest: JSON Lines (one job per line) or TOML (`.toml`, [[job]] tables).
+    /// The manifest: JSON Lines (one job per line) or TOML (`.toml`, `[[job]]` tables).
     #[arg(long)]
     pub manifest: PathBuf,
     /// Output folder of the batch.

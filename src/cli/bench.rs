@@ -29,10 +29,12 @@ use crate::fusion::{FuseGroup, FusionParams, FusionRule, GlobalMap, MapStop, Pri
 use crate::gpu::{FuseStats, GpuContext, GpuMapper};
 use crate::ism::model_file::DEFAULT_MODEL_PATH;
 use crate::ism::{Model, Network};
+use crate::limits;
 use crate::{Error, Result};
 
 /// Benchmark the GPU mapper against the CPU on the paper's workload.
 #[derive(Debug, ClapArgs)]
+#[command(after_help = crate::cli::common::ENV_HELP)]
 pub struct Args {
     /// Stops (local maps) to fuse per run.
     #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
@@ -70,16 +72,27 @@ pub struct Args {
     /// GPU memory a batch may take, MB (larger batches are split).
     #[arg(long)]
     pub max_gpu_mb: Option<u64>,
-    /// Print one JSON object as the last line.
+    /// Print one JSON object instead of the table.
     #[arg(long)]
     pub json: bool,
     /// Name the adapter on stderr as it opens.
-    #[arg(long)]
+    #[arg(long, short)]
     pub verbose: bool,
+    #[command(flatten)]
+    pub quiet: crate::cli::common::QuietArg,
     /// Fail when no GPU adapter exists (default: benchmark the CPU paths alone, GPU fields null).
     #[arg(long)]
     pub require_gpu: bool,
+    #[command(flatten)]
+    pub memory: crate::limits::MemoryArg,
 }
+
+/// Bytes per map cell the benchmark holds per map: the start maps, the maps being
+/// fused and the last results kept per path (f32 each), the GPU's buffers and
+/// read-back, the probabilities compared.
+const BENCH_BYTES_PER_CELL_PER_MAP: u64 = 32;
+/// Bytes per map cell the benchmark holds once: the template and the comparison.
+const BENCH_BYTES_PER_CELL: u64 = 16;
 
 /// Parses `COLSxROWS` (e.g. `800x800`) into positive cell counts.
 pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
@@ -165,6 +178,7 @@ type Best<T> = (f64, Option<f64>, Vec<Vec<GlobalMap>>, T);
 fn best_of<T>(
     runs: usize,
     start: &[Vec<GlobalMap>],
+    bar: &indicatif::ProgressBar,
     mut f: impl FnMut(&mut [Vec<GlobalMap>]) -> Result<T>,
 ) -> Result<Best<T>> {
     let mut best = f64::INFINITY;
@@ -181,6 +195,7 @@ fn best_of<T>(
             best_cpu = c.zip(process_cpu_s()).map(|(a, b)| b - a);
         }
         last = Some((maps, r));
+        bar.inc(1);
     }
     let (maps, r) = last.expect("at least one run");
     Ok((best, best_cpu, maps, r))
@@ -262,8 +277,25 @@ pub fn run(a: Args) -> Result<()> {
     if a.batch == 0 {
         return Err(Error::Usage("--batch 0: nothing to measure".into()));
     }
-    let runs = a.runs.unwrap_or(if a.batch > 1 { 1 } else { 3 }).max(1);
+    if a.runs == Some(0) {
+        return Err(Error::Usage(
+            "--runs 0: at least one timed run is needed".into(),
+        ));
+    }
+    let runs = a.runs.unwrap_or(if a.batch > 1 { 1 } else { 3 });
+    limits::check_count("--runs", runs as u64, limits::MAX_BENCH_RUNS as u64)?;
+    limits::check_count("--stops", a.stops as u64, limits::MAX_STOPS)?;
     let (cols, rows) = a.size;
+    limits::check_map_cells(&format!("--size {cols}x{rows}"), cols, rows)?;
+    let w_mm = cols as f64 * a.cell_mm as f64;
+    let h_mm = rows as f64 * a.cell_mm as f64;
+    if w_mm.max(h_mm) > limits::MAX_COORD_MM {
+        return Err(Error::Usage(format!(
+            "--size {cols}x{rows} at --cell-mm {} spans {w_mm} x {h_mm} mm, beyond the limit of {} mm",
+            a.cell_mm,
+            limits::MAX_COORD_MM
+        )));
+    }
     let (net, p0, radius_mm, network) = if a.random_network {
         (
             random_network(a.seed),
@@ -277,7 +309,8 @@ pub fn run(a: Args) -> Result<()> {
             Some(p) => format!("model {}", p.display()),
             None => format!("shipped model {DEFAULT_MODEL_PATH}"),
         };
-        (m.network, m.prior, m.radius_mm, name)
+        let reference = m.reference();
+        (m.network, reference, m.radius_mm, name)
     };
     let variants: Vec<(FusionRule, PriorMode)> = if a.fusion == "all" {
         let mut v: Vec<_> = FusionRule::all(2.0)
@@ -297,7 +330,28 @@ pub fn run(a: Args) -> Result<()> {
         .map(|&(r, p)| FusionParams::new(r, p, p0, FUSION_EPS, None, radius_mm))
         .collect();
     let nv = params.len();
-    let (w_mm, h_mm) = (cols as f32 * a.cell_mm, rows as f32 * a.cell_mm);
+    let cells = limits::cells(cols, rows);
+    let est = limits::BASE_BYTES
+        .saturating_add(limits::bytes(&[cells, BENCH_BYTES_PER_CELL]))
+        .saturating_add(limits::bytes(&[
+            cells,
+            (a.batch as u64).saturating_mul(nv as u64),
+            BENCH_BYTES_PER_CELL_PER_MAP,
+        ]))
+        .saturating_add(limits::bytes(&[
+            a.stops as u64,
+            a.batch as u64,
+            std::mem::size_of::<MapStop>() as u64,
+        ]));
+    a.memory.budget().check(
+        &format!(
+            "--size {cols}x{rows} --stops {} --batch {} ({nv} map(s) per run)",
+            a.stops, a.batch
+        ),
+        est,
+        "use a smaller --size, --batch or fewer --stops",
+    )?;
+    let (w_mm, h_mm) = (w_mm as f32, h_mm as f32);
     let stops: Vec<Vec<MapStop>> = (0..a.batch)
         .map(|i| random_stops(a.seed.wrapping_add(i as u64), a.stops, w_mm, h_mm))
         .collect();
@@ -316,10 +370,12 @@ pub fn run(a: Args) -> Result<()> {
     let updates_of = |n_runs: usize| run_updates[..n_runs].iter().sum::<f64>() * nv as f64;
     let start = |n_runs: usize| vec![vec![template.clone(); nv]; n_runs];
     let warm: Vec<Vec<MapStop>> = vec![stops[0][..stops[0].len().min(50)].to_vec()];
+    // Warm-ups and timed runs: reference, parallel CPU, GPU batched, GPU one at a time.
+    let bar = crate::cli::common::progress_bar(4 * (runs as u64 + 1), a.quiet.quiet, "bench");
 
     // The CPU reference on the first run: the baseline, needs no adapter.
     fuse_groups_ref(&net, &mut groups(&mut start(1), &params, &warm));
-    let (ref_s, ref_cpu, ref_maps, ()) = best_of(runs, &start(1), |m| {
+    let (ref_s, ref_cpu, ref_maps, ()) = best_of(runs, &start(1), &bar, |m| {
         fuse_groups_ref(&net, &mut groups(m, &params, &stops[..1]));
         Ok(())
     })?;
@@ -333,7 +389,7 @@ pub fn run(a: Args) -> Result<()> {
     // The parallel CPU on the first runs.
     let n_cpu = a.cpu_maps.unwrap_or(a.batch.min(4)).clamp(1, a.batch);
     fuse_groups(&net, &mut groups(&mut start(1), &params, &warm));
-    let (cpu_s, cpu_cpu, cpu_maps, ()) = best_of(runs, &start(n_cpu), |m| {
+    let (cpu_s, cpu_cpu, cpu_maps, ()) = best_of(runs, &start(n_cpu), &bar, |m| {
         fuse_groups(&net, &mut groups(m, &params, &stops[..n_cpu]));
         Ok(())
     })?;
@@ -357,9 +413,26 @@ pub fn run(a: Args) -> Result<()> {
             if let Some(mb) = a.max_gpu_mb {
                 gpu.max_gpu_bytes = mb.saturating_mul(1 << 20);
             }
+            match gpu.fits(cols, rows) {
+                Err(why) if a.require_gpu => return Err(Error::Usage(why)),
+                Err(why) => {
+                    eprintln!("gridfuse: notice: {why}; benchmarking the CPU paths only");
+                    None
+                }
+                Ok(()) => Some((adapter, gpu)),
+            }
+        }
+        Err(e) if a.require_gpu => return Err(e),
+        Err(e) => {
+            eprintln!("gridfuse: notice: {e}; benchmarking the CPU paths only");
+            None
+        }
+    };
+    let gpu = match gpu {
+        Some((adapter, mut gpu)) => {
             // Warm-up: the driver compiles the kernel, the buffers grow.
             gpu.fuse_groups(&net, &mut groups(&mut start(1), &params, &warm))?;
-            let (b_s, b_cpu, b_maps, stats) = best_of(runs, &start(a.batch), |m| {
+            let (b_s, b_cpu, b_maps, stats) = best_of(runs, &start(a.batch), &bar, |m| {
                 gpu.fuse_groups(&net, &mut groups(m, &params, &stops))
             })?;
             let batched = Timed {
@@ -373,7 +446,7 @@ pub fn run(a: Args) -> Result<()> {
             let single = if a.batch == 1 {
                 None
             } else {
-                let (s_s, s_cpu, _, ()) = best_of(runs, &start(n_single), |m| {
+                let (s_s, s_cpu, _, ()) = best_of(runs, &start(n_single), &bar, |m| {
                     for (i, mi) in m.iter_mut().enumerate() {
                         gpu.fuse_groups(
                             &net,
@@ -393,12 +466,17 @@ pub fn run(a: Args) -> Result<()> {
             let dp = max_dp(&b_maps[..n_cpu], &cpu_maps, &params);
             Some((adapter, stats, batched, single, dp))
         }
-        Err(e) if a.require_gpu => return Err(e),
-        Err(e) => {
-            eprintln!("gridfuse: notice: {e}; benchmarking the CPU paths only");
-            None
-        }
+        None => None,
     };
+    bar.finish_and_clear();
+    // The table, unless --json prints JSON instead.
+    macro_rules! say {
+        ($($t:tt)*) => {
+            if !a.json {
+                println!($($t)*);
+            }
+        };
+    }
 
     let rule_name = if a.fusion == "all" {
         "all (bayes, pim-tan, pim-odds, pim-power, bayes-plain-prior; one network evaluation)"
@@ -406,16 +484,16 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         params[0].rule.name().to_string()
     };
-    println!(
+    say!(
         "gridfuse bench: {} run(s) × {nv} map(s), {} stops, R = {radius_mm} mm, {cols}×{rows} cells of {} mm, rule {rule_name}",
         a.batch, a.stops, a.cell_mm
     );
-    println!("network:   {network}");
-    println!(
+    say!("network:   {network}");
+    say!(
         "adapter:   {}",
         gpu.as_ref().map_or("none (CPU only)", |g| g.0.as_str())
     );
-    println!(
+    say!(
         "workload:  {:.0} cell updates per map ({:.1} per stop), best of {runs} timed run(s) per path",
         run_updates[0],
         run_updates[0] / a.stops as f64
@@ -445,8 +523,8 @@ pub fn run(a: Args) -> Result<()> {
         "cell_updates_per_map": run_updates[0],
         "stops": a.stops,
         "size": [cols, rows],
-        "cell_mm": a.cell_mm,
-        "radius_mm": radius_mm,
+        "cell_mm": crate::pipeline::map_job::json_f32(a.cell_mm),
+        "radius_mm": crate::pipeline::map_job::json_f32(radius_mm),
         "rule": if a.fusion == "all" { "all".to_string() } else { params[0].rule.name().to_string() },
         "runs": runs,
         "seed": a.seed,
@@ -455,7 +533,7 @@ pub fn run(a: Args) -> Result<()> {
     if let Some((adapter, stats, batched, single, dp)) = &gpu {
         let stats: &FuseStats = stats;
         let lane_use = stats.network_evals as f64 / (stats.lane_steps as f64).max(1.0);
-        println!(
+        say!(
             "{}",
             batched.line(
                 &format!("GPU, batch of {}:", a.batch),
@@ -469,7 +547,7 @@ pub fn run(a: Args) -> Result<()> {
             )
         );
         if let Some(s) = single {
-            println!("{}", s.line("GPU, one at a time:", ""));
+            say!("{}", s.line("GPU, one at a time:", ""));
         }
         j["gpu_maps_per_s"] = batched.maps_per_s().into();
         j["gpu_cell_updates_per_s"] = batched.updates_per_s().into();
@@ -487,14 +565,14 @@ pub fn run(a: Args) -> Result<()> {
         j["lane_use"] = lane_use.into();
         j["max_abs_dp"] = (*dp as f64).into();
     }
-    println!(
+    say!(
         "{}",
         cpu.line(
             &format!("CPU, {threads} threads:"),
             "; fusion::cpu_mapper::fuse_groups"
         )
     );
-    println!(
+    say!(
         "{}",
         cpu_ref.line(
             "CPU reference, 1 thread:",
@@ -514,7 +592,7 @@ pub fn run(a: Args) -> Result<()> {
             batched.updates_per_s() / cpu.updates_per_s()
         ));
     }
-    println!("{tail}");
+    say!("{tail}");
     if a.json {
         println!("{j}");
     }

@@ -2,7 +2,7 @@
 //! their metrics under them; the same table is printed as Markdown on stdout.
 //!
 //! Each DIR holds `map.png` and `metrics.json` (as `gridfuse map` and `gridfuse fuse`
-//! write them). `metrics.json` is read leniently: any JSON object; the fields present
+//! write them), or is a `--fusion all` folder: then its rules' subfolders are shown. `metrics.json` is read leniently: any JSON object; the fields present
 //! are shown (nested objects flattened as `outer.inner`), known metrics first.
 
 use std::collections::HashSet;
@@ -12,8 +12,10 @@ use std::path::{Path, PathBuf};
 use clap::Args as ClapArgs;
 use serde_json::Value;
 
+use crate::limits;
 use crate::output::figure::{self, Panel, Table};
 use crate::output::grey::GreyImage;
+use crate::output::markdown::{Align, MarkdownTable};
 use crate::output::png;
 use crate::{Error, Result};
 
@@ -42,15 +44,19 @@ pub const PREFERRED_FIELDS: &[&str] = &[
 /// Draws maps side by side with a table of their metrics and prints it as Markdown.
 #[derive(Debug, ClapArgs)]
 pub struct Args {
-    /// Map folders, each with map.png and metrics.json (from `gridfuse map`/`fuse`).
+    /// Map folders, each with map.png and metrics.json (from `gridfuse map`/`fuse`), or a
+    /// `--fusion all` folder (its rules' subfolders).
     #[arg(required = true, num_args = 1..)]
     pub dirs: Vec<PathBuf>,
     /// The figure to write (PNG; written atomically).
     #[arg(long)]
     pub out: PathBuf,
-    /// Size of a font pixel in the figure, image pixels (default: 1 per 200 map pixels, 1–4).
+    /// Size of a font pixel in the figure, image pixels (default: 1 per 200 map pixels, 1–4;
+    /// at most 16).
     #[arg(long)]
     pub text_scale: Option<usize>,
+    #[command(flatten)]
+    pub memory: crate::limits::MemoryArg,
 }
 
 /// One folder's map and metrics, ready to show.
@@ -69,13 +75,115 @@ pub fn run(a: Args) -> Result<()> {
     if a.text_scale == Some(0) {
         return Err(Error::Usage("--text-scale must be at least 1".into()));
     }
-    let markdown = compare(&a.dirs, &a.out, a.text_scale)?;
+    if let Some(s) = a.text_scale {
+        limits::check_count("--text-scale", s as u64, limits::MAX_TEXT_SCALE as u64)?;
+    }
+    let dirs = expand_dirs(&a.dirs);
+    let inputs: Vec<PathBuf> = dirs
+        .iter()
+        .flat_map(|d| [d.join(MAP_PNG), d.join(METRICS_JSON)])
+        .collect();
+    let refs: Vec<&Path> = inputs.iter().map(PathBuf::as_path).collect();
+    crate::output::check_not_input("--out", &a.out, &refs)?;
+    crate::output::check_file_target(&a.out)?;
+    check_memory(&dirs, a.text_scale, a.memory.budget())?;
+    let markdown = compare(&dirs, &a.out, a.text_scale)?;
     print!("{markdown}");
     Ok(())
 }
 
-/// Loads every folder, writes the figure to `out` and returns the Markdown table.
+/// Refuses a figure whose estimated memory (each map decoded, kept, and the figure
+/// with its PNG encoding) exceeds the budget, before decoding anything.
+pub fn check_memory(
+    dirs: &[PathBuf],
+    text_scale: Option<usize>,
+    budget: limits::MemoryBudget,
+) -> Result<()> {
+    let mut dims = Vec::new();
+    let mut labels = Vec::new();
+    for d in dirs {
+        let p = d.join(MAP_PNG);
+        if !p.is_file() {
+            // load_entry names what is missing.
+            return Ok(());
+        }
+        dims.push(png::read_png_size(&p)?);
+        labels.push(folder_name(d));
+    }
+    let with_labels: Vec<(usize, usize, &str)> = dims
+        .iter()
+        .zip(&labels)
+        .map(|(&(w, h), l)| (w, h, l.as_str()))
+        .collect();
+    // Room for a table of up to 64 rows of 32 characters.
+    let table = Table {
+        row_labels: vec!["x".repeat(32); 64],
+        cells: vec![vec!["x".repeat(32); 64]; dims.len()],
+    };
+    let (fw, fh) = figure::figure_size(&with_labels, Some(&table), text_scale);
+    let px: Vec<u64> = dims.iter().map(|&(w, h)| limits::cells(w, h)).collect();
+    let decode = px.iter().copied().max().unwrap_or(0).saturating_mul(10);
+    let kept = px
+        .iter()
+        .fold(0u64, |a, &p| a.saturating_add(p.saturating_mul(2)));
+    let fig = limits::bytes(&[limits::cells(fw, fh), 3]);
+    let est = limits::BASE_BYTES
+        .saturating_add(decode)
+        .saturating_add(kept)
+        .saturating_add(fig);
+    let what = match text_scale {
+        Some(s) => format!(
+            "a {fw}x{fh} figure of {} maps (--text-scale {s})",
+            dims.len()
+        ),
+        None => format!("a {fw}x{fh} figure of {} maps", dims.len()),
+    };
+    budget.check(&what, est, "compare fewer or smaller maps")
+}
+
+/// The map folders `dirs` name: each one that holds `map.png`, and in place of a folder
+/// without one its subfolders that do (a `--fusion all` output: its rules in the
+/// order `map` writes them, then any others by name). A folder with neither stays, so
+/// that loading it names what is missing.
+pub fn expand_dirs(dirs: &[PathBuf]) -> Vec<PathBuf> {
+    const ORDER: [&str; 5] = [
+        "bayes",
+        "pim-tan",
+        "pim-odds",
+        "pim-power",
+        "bayes-plain-prior",
+    ];
+    let mut out = Vec::new();
+    for d in dirs {
+        if d.join(MAP_PNG).is_file() || !d.is_dir() {
+            out.push(d.clone());
+            continue;
+        }
+        let mut subs: Vec<PathBuf> = fs::read_dir(d)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.join(MAP_PNG).is_file())
+            .collect();
+        let rank = |p: &PathBuf| {
+            let n = folder_name(p);
+            (ORDER.iter().position(|o| *o == n).unwrap_or(ORDER.len()), n)
+        };
+        subs.sort_by_key(rank);
+        if subs.is_empty() {
+            out.push(d.clone());
+        } else {
+            out.extend(subs);
+        }
+    }
+    out
+}
+
+/// Loads every folder (see [`expand_dirs`]), writes the figure to `out` and returns
+/// the Markdown table.
 pub fn compare(dirs: &[PathBuf], out: &Path, text_scale: Option<usize>) -> Result<String> {
+    let dirs = &expand_dirs(dirs)[..];
     if dirs.is_empty() {
         return Err(Error::Usage("compare: give at least one map folder".into()));
     }
@@ -125,7 +233,7 @@ pub fn load_entry(dir: &Path) -> Result<MapEntry> {
         }
     }
     let image = png::read_png(&png_path)?;
-    let text = fs::read_to_string(&json_path).map_err(|e| Error::io(&json_path, e))?;
+    let text = limits::read_text_file(&json_path)?;
     let value: Value = serde_json::from_str(&text)
         .map_err(|e| Error::parse(&json_path, e.line(), "", e.to_string()))?;
     let Value::Object(map) = value else {
@@ -179,27 +287,24 @@ pub fn metrics_table(entries: &[MapEntry]) -> (Vec<String>, Vec<Vec<String>>) {
     (keys, cells)
 }
 
-/// A Markdown table: one row per metric, one column per map.
+/// A Markdown table: one row per metric, one column per map (right-aligned).
 pub fn markdown_table(names: &[String], keys: &[String], cells: &[Vec<String>]) -> String {
-    let esc = |s: &str| s.replace('|', "\\|");
-    let mut out = String::from("| metric |");
-    for n in names {
-        out.push_str(&format!(" {} |", esc(n)));
-    }
-    out.push_str("\n|---|");
-    for _ in names {
-        out.push_str("---:|");
-    }
-    out.push('\n');
+    let mut header = vec!["metric".to_string()];
+    header.extend(names.iter().cloned());
+    let mut t = MarkdownTable::new(header);
+    t.align = std::iter::once(Align::Default)
+        .chain(names.iter().map(|_| Align::Right))
+        .collect();
     for (r, k) in keys.iter().enumerate() {
-        out.push_str(&format!("| {} |", esc(k)));
-        for col in cells {
-            let v = col.get(r).map_or("-", String::as_str);
-            out.push_str(&format!(" {} |", esc(v)));
-        }
-        out.push('\n');
+        let mut row = vec![k.clone()];
+        row.extend(
+            cells
+                .iter()
+                .map(|col| col.get(r).cloned().unwrap_or_else(|| "-".into())),
+        );
+        t.rows.push(row);
     }
-    out
+    t.render()
 }
 
 /// A JSON value as shown in the table: integers as is, other numbers to 4 decimals

@@ -4,24 +4,33 @@ use std::path::{Path, PathBuf};
 
 use clap::Args as ClapArgs;
 
-use crate::cli::map_args::MapArgs;
+use crate::cli::common::progress_bar;
+use crate::cli::map_args::{check_fusable, MapArgs};
 use crate::cli::simulate::{summary_line, RunArgs};
+use crate::limits;
+use crate::output::{check_not_input, AtomicDir};
 use crate::pipeline::map_job::{metrics_markdown, select_stops, write_outputs, RunInfo};
-use crate::pipeline::{Backend, MapJob};
+use crate::pipeline::{Backend, MapGrid, MapJob, StopsOutside};
 use crate::robot::simulator::simulate;
 use crate::robot::IrModel;
 use crate::runlog::RunLog;
 use crate::world::World;
-use crate::Result;
+use crate::{Error, Result};
 
 /// Simulate (with UMBmark-calibrated odometry and periodic correction by default) and
 /// map; writes map.png, map.pgm/.yaml, map.npy, metrics.json and run.jsonl into --out.
 #[derive(Debug, ClapArgs)]
+#[command(after_help = crate::cli::common::ENV_HELP)]
 pub struct Args {
     #[command(flatten)]
     pub run: RunArgs,
     #[command(flatten)]
     pub map: MapArgs,
+    /// GPU memory the maps may take, MB: a map beyond it (or beyond the adapter's
+    /// storage-buffer limit) is made on the CPU with `--backend auto`, refused with
+    /// `--backend gpu`.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_gpu_mb: u64,
     /// Output folder (written atomically: complete or not at all).
     #[arg(long)]
     pub out: PathBuf,
@@ -38,13 +47,51 @@ pub fn map_log(
     backend: &mut Backend,
     out: &Path,
 ) -> Result<()> {
+    map_log_bytes(log, log_file, None, world, m, backend, out)
+}
+
+/// [`map_log`] with the exact bytes the log was read from (copied into the output as
+/// `run.jsonl`, so that a pipe or standard input works like a file).
+pub fn map_log_bytes(
+    log: &RunLog,
+    log_file: Option<&Path>,
+    log_bytes: Option<&[u8]>,
+    world: Option<&World>,
+    m: &MapArgs,
+    backend: &mut Backend,
+    out: &Path,
+) -> Result<()> {
     let model = m.load_model()?;
-    let options = m.options(world)?;
-    let selected = select_stops(
-        log,
-        &options.stop_policy(),
-        log_file.unwrap_or(Path::new("(simulated run)")),
-    )?;
+    let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
+    let options = m.options_for_log(world, log, log_path, model.radius_mm())?;
+    let selected = select_stops(log, &options.stop_policy(), log_path)?;
+    check_fusable(log, &selected, log_path)?;
+    let grid = MapGrid {
+        cols: options.cols,
+        rows: options.rows,
+        origin_mm: options.origin_mm,
+    };
+    let extent = grid.extent(options.cell_mm);
+    let outside = StopsOutside::count(&selected.stops, &extent, model.radius_mm());
+    if outside.missed == outside.total {
+        return Err(Error::invalid(
+            log_path,
+            format!(
+                "no fused stop lies on the map: {}; give an --extent-mm that covers the run, or leave out --size, --extent-mm and --world so that the map follows it",
+                outside.describe(&extent)
+            ),
+        ));
+    }
+    if outside.outside > 0 {
+        eprintln!("gridfuse: warning: {}", outside.describe(&extent));
+    }
+    if m.follows_run(world) {
+        eprintln!(
+            "gridfuse: the map follows the run: x {}..{}, y {}..{} mm ({}x{} cells of {} mm; --extent-mm or --world to choose)",
+            extent.min_mm[0], extent.max_mm[0], extent.min_mm[1], extent.max_mm[1],
+            options.cols, options.rows, options.cell_mm
+        );
+    }
     if m.verbose {
         eprintln!(
             "gridfuse: mapping {} stops on {}",
@@ -58,13 +105,20 @@ pub fn map_log(
         world,
     };
     let t0 = std::time::Instant::now();
-    let maps = job.fuse(&selected.stops, backend)?;
+    let bar = progress_bar(
+        (selected.stops.len() * options.variants.len()) as u64,
+        m.quiet.quiet,
+        "fusing stops",
+    );
+    let maps = job.fuse_with_progress(&selected.stops, backend, &bar)?;
+    bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     let t1 = std::time::Instant::now();
     let results = job.finish(&selected.stops, maps)?;
     let metrics_s = t1.elapsed().as_secs_f64();
     let info = RunInfo {
         log_file,
+        log_bytes,
         log,
         selected: &selected,
         backend: backend.describe_for(&model),
@@ -100,12 +154,35 @@ pub fn map_log(
 
 pub fn run(a: Args) -> Result<()> {
     let world = World::load_or_builtin(a.run.world.as_deref())?;
-    // Check the mapping options before spending time on the simulation.
-    a.map.options(Some(&world))?;
+    // Check the mapping options, the limits and the output before spending time on
+    // the simulation (or opening a GPU).
+    let options = a.map.options(Some(&world))?;
+    limits::check_run(a.run.stops, a.run.steps_per_stop)?;
+    a.map.check_memory(
+        &options,
+        true,
+        limits::simulation_bytes(a.run.stops, a.run.steps_per_stop),
+    )?;
     a.map.load_model()?;
-    let mut backend = Backend::open(a.map.backend, a.map.verbose)?;
+    let inputs: Vec<&Path> = [
+        a.run.world.as_deref(),
+        a.map.model.as_deref(),
+        a.run.calibration.as_deref(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    check_not_input("--out", &a.out, &inputs)?;
+    AtomicDir::check_target(&a.out)?;
+    let mut backend = Backend::open_for(
+        a.map.backend,
+        a.map.verbose,
+        options.cols,
+        options.rows,
+        a.max_gpu_mb.saturating_mul(1 << 20),
+    )?;
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
-    println!("{}", summary_line(&world, &summary));
+    println!("{}", summary_line(&world, &log, &summary));
     map_log(&log, None, Some(&world), &a.map, &mut backend, &a.out)
 }

@@ -2,14 +2,30 @@
 
 use std::path::PathBuf;
 
-use clap::Args as ClapArgs;
+use clap::{Args as ClapArgs, ValueEnum};
 
+use crate::eval::coverage::explore_report;
+use crate::limits::MemoryArg;
 use crate::odometry::{Calibration, RecalibrationPolicy};
-use crate::robot::simulator::{coverage, simulate, umbmark_calibration, SimConfig, SimSummary};
+use crate::output::{check_file_target, check_not_input};
+use crate::robot::simulator::{
+    replay_odometry, simulate, umbmark_calibration, ExplorerKind, SimConfig, SimSummary,
+};
 use crate::robot::wheels::WheelParams;
 use crate::robot::IrModel;
+use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
+
+/// `--explorer`: which explorer drives the robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ExplorerChoice {
+    /// Braitenberg avoidance steered toward places not yet visited (the default).
+    Frontier,
+    /// The plain Braitenberg wanderer (jitter, wander turns, random escapes); it gets
+    /// trapped in some worlds.
+    Braitenberg,
+}
 
 /// Options shared by `simulate` and `map`: the world, the run and the odometry.
 #[derive(Debug, Clone, ClapArgs)]
@@ -48,6 +64,10 @@ pub struct RunArgs {
     /// Periodic pose correction threshold, mm of weighted travel (0 = never).
     #[arg(long, default_value_t = crate::odometry::DEFAULT_RECALIBRATE_MM)]
     pub recalibrate_mm: f64,
+    /// The explorer: frontier (steers by its odometric pose toward unvisited places)
+    /// or braitenberg (the plain wanderer).
+    #[arg(long, value_enum, default_value_t = ExplorerChoice::Frontier)]
+    pub explorer: ExplorerChoice,
 }
 
 /// Explore, stop N times, record per stop the readings, their average, the true and the
@@ -56,9 +76,12 @@ pub struct RunArgs {
 pub struct Args {
     #[command(flatten)]
     pub run: RunArgs,
-    /// Output log (JSON Lines).
+    /// Output log (JSON Lines); `-` writes it to standard output (the summary then
+    /// goes to standard error).
     #[arg(long)]
     pub out: PathBuf,
+    #[command(flatten)]
+    pub memory: MemoryArg,
 }
 
 impl RunArgs {
@@ -97,6 +120,7 @@ impl RunArgs {
         if self.steps_per_stop == 0 {
             return Err(Error::Usage("--steps-per-stop must be at least 1".into()));
         }
+        crate::limits::check_run(self.stops, self.steps_per_stop)?;
         self.wheels().map(|_| ())
     }
 
@@ -113,33 +137,39 @@ impl RunArgs {
             calibration,
             recalibration: (self.recalibrate_mm > 0.0)
                 .then(|| RecalibrationPolicy::with_threshold_mm(self.recalibrate_mm)),
+            explorer: match self.explorer {
+                ExplorerChoice::Frontier => ExplorerKind::Frontier,
+                ExplorerChoice::Braitenberg => ExplorerKind::Braitenberg,
+            },
             ..SimConfig::default()
         })
     }
 }
 
-/// The one-line summary, and the pose errors of the three odometry variants.
-pub fn summary_line(world: &World, s: &SimSummary) -> String {
-    let (vis, free) = coverage(world, &s.path, 50.0);
+/// The one-line summary of a run: stops, collisions, escapes, corrections, exploration
+/// coverage and trapping ([`crate::eval::coverage`], on the stops' true poses) and the
+/// mean pose error.
+pub fn summary_line(world: &World, log: &RunLog, s: &SimSummary) -> String {
+    let poses: Vec<_> = log.stops.iter().filter_map(|st| st.true_pose).collect();
+    let report = explore_report(world, &poses);
     format!(
-        "{}: {} stops, {} collisions avoided (steps cut short at an obstacle), {} escapes from traps, {} pose corrections, coverage {:.1}% of {} free 50 mm cells, mean pose error {:.1} mm / {:.2} deg",
+        "{}: {} stops, {} collisions avoided (steps cut short at an obstacle), {} escapes from traps, {} pose corrections, {}, mean pose error {:.1} mm / {:.2} deg",
         world.name,
         s.stops,
         s.bumps,
         s.escapes,
         s.calibrations,
-        100.0 * vis as f64 / free.max(1) as f64,
-        free,
+        report.summary(),
         s.mean_pose_error_mm,
         s.mean_heading_error_deg
     )
 }
 
-/// The same run (same true path: the odometry does not steer) with nominal odometry,
-/// UMBmark-corrected odometry, and corrected odometry plus periodic correction.
-/// The corrected variants use the run's own calibration (from `--calibration` or
-/// UMBmark), or UMBmark when the run is nominal.
-pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Result<String> {
+/// The pose errors of three odometry variants on the run's own true path (its encoder
+/// counts replayed, [`replay_odometry`]): nominal, UMBmark-corrected, and corrected plus
+/// periodic correction. The corrected variants use the run's own calibration (from
+/// `--calibration` or UMBmark), or UMBmark when the run is nominal.
+pub fn odometry_comparison(world: &World, summary: &SimSummary, cfg: &SimConfig) -> Result<String> {
     let umb = if cfg.calibration == Calibration::nominal() {
         umbmark_calibration(&cfg.wheels, cfg.seed)?
     } else {
@@ -153,18 +183,10 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
         ("umbmark", umb, None),
         ("umbmark+periodic", umb, Some(policy)),
     ];
-    let mut out = String::from("mean pose error:");
+    let mut out = String::from("mean pose error on this path:");
     for (name, calibration, recalibration) in variants {
-        let c = SimConfig {
-            calibration,
-            recalibration,
-            ..cfg.clone()
-        };
-        let (_, s) = simulate(world, ir, &c);
-        out.push_str(&format!(
-            " {name} {:.1} mm / {:.2} deg;",
-            s.mean_pose_error_mm, s.mean_heading_error_deg
-        ));
+        let (mm, deg) = replay_odometry(world.start, summary, calibration, recalibration, cfg.seed);
+        out.push_str(&format!(" {name} {mm:.1} mm / {deg:.2} deg;"));
     }
     out.pop();
     Ok(out)
@@ -172,13 +194,43 @@ pub fn odometry_comparison(world: &World, ir: &IrModel, cfg: &SimConfig) -> Resu
 
 pub fn run(a: Args) -> Result<()> {
     let world = World::load_or_builtin(a.run.world.as_deref())?;
+    crate::limits::check_run(a.run.stops, a.run.steps_per_stop)?;
+    // The run, and one more for the odometry comparison beside it.
+    let est = crate::limits::BASE_BYTES.saturating_add(
+        crate::limits::simulation_bytes(a.run.stops, a.run.steps_per_stop).saturating_mul(2),
+    );
+    a.memory.budget().check(
+        &format!(
+            "--stops {} --steps-per-stop {}",
+            a.run.stops, a.run.steps_per_stop
+        ),
+        est,
+        "record fewer stops",
+    )?;
+    let to_stdout = a.out.as_os_str() == "-";
+    if !to_stdout {
+        let inputs: Vec<&std::path::Path> = [a.run.world.as_deref(), a.run.calibration.as_deref()]
+            .into_iter()
+            .flatten()
+            .collect();
+        check_not_input("--out", &a.out, &inputs)?;
+        check_file_target(&a.out)?;
+    }
     let cfg = a.run.config()?;
     let ir = IrModel::default();
     let (log, summary) = simulate(&world, &ir, &cfg);
     // Everything that can fail comes before the log is written.
-    let comparison = odometry_comparison(&world, &ir, &cfg)?;
-    log.save(&a.out)?;
-    println!("{}", summary_line(&world, &summary));
-    println!("{comparison}");
+    let comparison = odometry_comparison(&world, &summary, &cfg)?;
+    let text = format!("{}\n{comparison}", summary_line(&world, &log, &summary));
+    if to_stdout {
+        let mut out = std::io::stdout().lock();
+        log.write_to(&mut out)
+            .and_then(|_| std::io::Write::flush(&mut out))
+            .map_err(|e| Error::io("(standard output)", e))?;
+        eprintln!("{text}");
+    } else {
+        log.save(&a.out)?;
+        println!("{text}");
+    }
     Ok(())
 }

@@ -1,14 +1,15 @@
 //! `gridfuse train`: trains the 12-10-1 inverse sensor model online (paper §V) and
 //! writes the model file (DESIGN §6) with its training curve beside it.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args as ClapArgs;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 
 use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
+use crate::eval::generated_training::{train_in_generated_worlds, GeneratedTraining};
+use crate::eval::world_gen::WorldKind;
 use crate::ism::trainer::{
     self, Provenance, TrainConfig, DEFAULT_BLOCK, DEFAULT_MAX_SAMPLES, DEFAULT_MIN_SAMPLES,
 };
@@ -17,7 +18,6 @@ use crate::ism::training_set::{
     self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
     TRAINING_WORLD_PATH,
 };
-use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -49,6 +49,20 @@ pub struct Args {
     /// Generated worlds: uniform random valid poses per world.
     #[arg(long, default_value_t = 50)]
     pub random_poses: usize,
+    /// Generated worlds: random valid poses per world 29–90 mm from a surface.
+    #[arg(long, default_value_t = 100)]
+    pub near_poses: usize,
+    /// Generated worlds: share of the poses where no sensor reads anything that is kept.
+    #[arg(long, default_value_t = 0.3)]
+    pub silent_keep: f64,
+    /// With --gen-worlds: calibrate the fusion reference on this many generated worlds
+    /// (seeds CALIBRATE_SEED+i, apart from the training worlds and `gridfuse eval`'s); 0:
+    /// none (the file's prior is the reference) [default: 8].
+    #[arg(long)]
+    pub calibrate: Option<usize>,
+    /// Base seed of the calibration worlds.
+    #[arg(long, default_value_t = 2_000_000)]
+    pub calibrate_seed: u64,
     /// Training targets: every sampled point (truth), only the visible ones (visible),
     /// or the truth where the sensors can tell and the prior elsewhere (sensed).
     #[arg(long, default_value = "truth")]
@@ -85,9 +99,11 @@ pub struct Args {
     /// The model file to write (JSON; atomically).
     #[arg(long)]
     pub out: PathBuf,
-    /// Stem of the curve files (STEM.csv, STEM.png) [default: beside --out, <out>_curve].
+    /// Stem of the curve files (STEM.csv, STEM.png) [default: beside --out, `OUT_curve`].
     #[arg(long)]
     pub curve: Option<PathBuf>,
+    #[command(flatten)]
+    pub quiet: crate::cli::common::QuietArg,
 }
 
 /// The curve stem for a model path: `dir/name.json` → `dir/name_curve`.
@@ -119,6 +135,10 @@ pub fn run(a: Args) -> Result<()> {
             "--points-per-pattern must be at least 1".into(),
         ));
     }
+    // The training set holds positions × headings × points patterns.
+    crate::limits::check_count("--headings", a.headings as u64, 3600)?;
+    crate::limits::check_count("--points-per-pattern", a.points_per_pattern as u64, 100_000)?;
+    crate::limits::check_count("--block", a.block as u64, 100_000_000)?;
     if !(a.target_mse.is_finite() && a.target_mse >= 0.0) {
         return Err(Error::Usage(format!(
             "--target-mse must be a number >= 0, got {}",
@@ -145,16 +165,8 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
 
-    let progress = if std::io::stderr().is_terminal() {
-        let pb = ProgressBar::new(cfg.max_samples);
-        pb.set_style(
-            ProgressStyle::with_template("training {bar:40} {pos}/{len} samples {msg} [{elapsed}]")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        pb
-    } else {
-        ProgressBar::hidden()
-    };
+    let progress =
+        crate::cli::common::progress_bar(cfg.max_samples, a.quiet.quiet, "training (samples)");
     let set_cfg = SetConfig {
         seed: a.seed,
         mode: a.targets,
@@ -163,12 +175,23 @@ pub fn run(a: Args) -> Result<()> {
         radius_mm: ISM_RADIUS_MM,
     };
     let start = Instant::now();
+    if a.gen_worlds == 0 && a.calibrate.is_some() {
+        return Err(Error::Usage(
+            "--calibrate goes with --gen-worlds (the paper's training keeps its prior)".into(),
+        ));
+    }
     let (model, outcome) = if a.gen_worlds > 0 {
         train_generated(&a, set_cfg, &cfg, &progress)?
     } else {
         train_paper(&a, set_cfg, &cfg, &progress)?
     };
     progress.finish_and_clear();
+    if let Some(r) = model.fusion_reference {
+        eprintln!(
+            "calibrated the fusion reference: p_ref = {r:.4} (prior {:.4})",
+            model.prior
+        );
+    }
     let secs = start.elapsed().as_secs_f64();
     write_results(&a, &cfg, &model, &outcome, secs)
 }
@@ -185,36 +208,21 @@ fn train_generated(
                 .into(),
         ));
     }
-    let worlds = (0..a.gen_worlds)
-        .map(|i| {
-            generate(&GenConfig {
-                kind: a.gen_kind,
-                seed: a.gen_seed.wrapping_add(i as u64),
-                ..GenConfig::default()
-            })
-            .map(|g| g.world)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let sampling = training_set::PoseSampling {
-        run_stops: a.run_stops,
-        random_poses: a.random_poses,
+    let g = GeneratedTraining {
+        worlds: a.gen_worlds,
         seed: a.gen_seed,
+        kind: a.gen_kind,
+        sampling: training_set::PoseSampling {
+            run_stops: a.run_stops,
+            random_poses: a.random_poses,
+            near_poses: a.near_poses,
+            silent_keep: a.silent_keep,
+            seed: a.gen_seed,
+        },
+        calibrate: a.calibrate.unwrap_or(8),
+        calibrate_seed: a.calibrate_seed,
     };
-    let poses = training_set::poses_in_worlds(&worlds, &sampling)?;
-    let set = training_set::TrainingSet::build_at(&worlds, &poses, set_cfg);
-    let record = serde_json::json!({
-        "worlds": format!(
-            "generated: {} {} worlds, seeds {}..{}",
-            a.gen_worlds,
-            a.gen_kind,
-            a.gen_seed,
-            a.gen_seed.wrapping_add(a.gen_worlds as u64 - 1)
-        ),
-        "world_generator": {"kind": a.gen_kind.to_string(), "seed": a.gen_seed, "count": a.gen_worlds},
-        "run_stops_per_world": a.run_stops,
-        "random_poses_per_world": a.random_poses,
-    });
-    trainer::train_set_model(&set, record, cfg, progress)
+    train_in_generated_worlds(&g, set_cfg, cfg, progress)
 }
 
 fn train_paper(

@@ -5,7 +5,9 @@
 //! scores maps against the ground truth over many generated worlds ([`quality`],
 //! [`suite`], [`report`]).
 
+pub mod calibration;
 pub mod coverage;
+pub mod generated_training;
 pub mod quality;
 pub mod reachable;
 pub mod report;

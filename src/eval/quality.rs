@@ -11,9 +11,11 @@
 //!   overlap) and that some fused local map touched; recall is the share of them the map
 //!   calls occupied (p > 0.5). An obstacle *qualifies* for the quality floor when it is a
 //!   wall or its equivalent radius (√(area/π); a circle's radius) is at least
-//!   [`QUALIFY_RADIUS_MM`], its reflectivity is at least [`QUALIFY_REFLECTIVITY`], and
-//!   some stop's true position came within [`QUALIFY_APPROACH_MM`] of its surface
-//!   (centre to surface).
+//!   [`QUALIFY_RADIUS_MM`], its reflectivity is at least [`QUALIFY_REFLECTIVITY`], some
+//!   stop's true position came within [`QUALIFY_APPROACH_MM`] of its surface (centre to
+//!   surface), and it has at least [`QUALIFY_MIN_CELLS`] boundary cells. Beside it,
+//!   [`ObstacleRecall::near_recall`] is the recall over the boundary cells within
+//!   [`QUALIFY_APPROACH_MM`] of some stop (the parts the robot came near).
 
 use serde::Serialize;
 
@@ -26,8 +28,11 @@ use crate::Result;
 pub const QUALIFY_RADIUS_MM: f64 = 15.0;
 /// Obstacles at least this bright (reflectivity, wood = 1) qualify.
 pub const QUALIFY_REFLECTIVITY: f64 = 0.3;
-/// Obstacles some stop came this close to (robot centre to surface, mm) qualify.
+/// Obstacles some stop came this close to (robot centre to surface, mm) qualify; boundary
+/// cells this close to a stop (centre to centre) count for the near recall.
 pub const QUALIFY_APPROACH_MM: f64 = 60.0;
+/// An obstacle needs this many observed boundary cells to qualify.
+pub const QUALIFY_MIN_CELLS: usize = 3;
 
 /// One obstacle's recall.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -46,6 +51,9 @@ pub struct ObstacleRecall {
     pub found_cells: usize,
     /// found / boundary (`None` without observed boundary cells).
     pub recall: Option<f64>,
+    /// The recall over the boundary cells within [`QUALIFY_APPROACH_MM`] of some stop
+    /// (`None` without such cells).
+    pub near_recall: Option<f64>,
     /// Does it count for the quality floor (see the module docs)?
     pub qualifies: bool,
 }
@@ -108,6 +116,28 @@ pub fn obstacle_ids(world: &World, g: &Grid) -> Vec<u32> {
     ids
 }
 
+/// Cells whose centre lies within `radius_mm` of some position.
+pub fn near_mask(g: &Grid, positions: &[Pose], radius_mm: f64) -> Vec<bool> {
+    let mut m = vec![false; g.cols * g.rows];
+    let span = |c: f64, o: f64, n: usize| {
+        let lo = (((c - radius_mm - o) / g.cell_mm).floor().max(0.0) as usize).min(n);
+        let hi = (((c + radius_mm - o) / g.cell_mm).ceil().max(0.0) as usize).min(n);
+        lo..hi
+    };
+    for p in positions {
+        for row in span(p.y, g.origin_mm[1], g.rows) {
+            let y = g.origin_mm[1] + (row as f64 + 0.5) * g.cell_mm;
+            for col in span(p.x, g.origin_mm[0], g.cols) {
+                let x = g.origin_mm[0] + (col as f64 + 0.5) * g.cell_mm;
+                if (x - p.x).hypot(y - p.y) <= radius_mm {
+                    m[row * g.cols + col] = true;
+                }
+            }
+        }
+    }
+    m
+}
+
 /// Equivalent radius √(area/π) of a shape, mm.
 pub fn equivalent_radius_mm(kind: &ShapeKind) -> f64 {
     match *kind {
@@ -142,15 +172,21 @@ pub fn score_map(
         .then(|| metrics.observed_free_cells as f64 / metrics.observed_cells as f64);
 
     let ids = obstacle_ids(world, grid);
+    let near = near_mask(grid, stop_positions, QUALIFY_APPROACH_MM);
     let n = world.shapes.len();
     let mut boundary = vec![0usize; n];
     let mut found = vec![0usize; n];
+    let mut near_boundary = vec![0usize; n];
+    let mut near_found = vec![0usize; n];
     for i in 0..probs.len() {
-        let k = ids[i];
-        if k != u32::MAX && region[i] && observed[i] {
-            boundary[k as usize] += 1;
-            if probs[i] > 0.5 {
-                found[k as usize] += 1;
+        let k = ids[i] as usize;
+        if ids[i] != u32::MAX && region[i] && observed[i] {
+            let hit = probs[i] > 0.5;
+            boundary[k] += 1;
+            found[k] += hit as usize;
+            if near[i] {
+                near_boundary[k] += 1;
+                near_found[k] += hit as usize;
             }
         }
     }
@@ -173,9 +209,12 @@ pub fn score_map(
                 boundary_cells: boundary[k],
                 found_cells: found[k],
                 recall: (boundary[k] > 0).then(|| found[k] as f64 / boundary[k] as f64),
+                near_recall: (near_boundary[k] > 0)
+                    .then(|| near_found[k] as f64 / near_boundary[k] as f64),
                 qualifies: radius_mm.is_none_or(|r| r >= QUALIFY_RADIUS_MM)
                     && s.reflectivity >= QUALIFY_REFLECTIVITY
-                    && nearest_stop_mm <= QUALIFY_APPROACH_MM,
+                    && nearest_stop_mm <= QUALIFY_APPROACH_MM
+                    && boundary[k] >= QUALIFY_MIN_CELLS,
             }
         })
         .collect();

@@ -1,5 +1,7 @@
 //! The global map: a grid of J-sums (DESIGN §7).
 
+use glam::Vec2;
+
 use crate::fusion::rule::FusionRule;
 
 /// A grid of J-sums S = Σ (J(p_i) − J(p0)); every cell starts at S = 0 (p = ½, "unknown").
@@ -44,13 +46,11 @@ impl GlobalMap {
         }
     }
 
-    /// World coordinates (mm) of the centre of cell (col, row), in the shader's f32 order.
+    /// World coordinates (mm) of the centre of cell (col, row), in the shader's f32
+    /// order: origin + (index + ½)·cell, per axis.
     #[inline]
-    pub fn cell_center(&self, col: usize, row: usize) -> [f32; 2] {
-        [
-            self.origin_mm[0] + (col as f32 + 0.5) * self.cell_mm,
-            self.origin_mm[1] + (row as f32 + 0.5) * self.cell_mm,
-        ]
+    pub fn cell_center(&self, col: usize, row: usize) -> Vec2 {
+        Vec2::from(self.origin_mm) + (Vec2::new(col as f32, row as f32) + 0.5) * self.cell_mm
     }
 
     /// Probabilities p = J⁻¹(S), row-major, row 0 = lowest y.
@@ -61,8 +61,9 @@ impl GlobalMap {
     /// Inclusive cell-index range [lo, hi] along one axis that may hold centres within
     /// `r` mm of `c` mm (conservative by one cell; the disc test decides), clipped to the map.
     pub fn axis_range(&self, c: f32, r: f32, origin: f32, n: usize) -> Option<(usize, usize)> {
-        let lo = ((c - r - origin) / self.cell_mm).floor() as i64 - 1;
-        let hi = ((c + r - origin) / self.cell_mm).ceil() as i64 + 1;
+        // `as` saturates (NaN → 0) and the ±1 saturate too: no input wraps around.
+        let lo = (((c - r - origin) / self.cell_mm).floor() as i64).saturating_sub(1);
+        let hi = (((c + r - origin) / self.cell_mm).ceil() as i64).saturating_add(1);
         let lo = lo.max(0);
         let hi = hi.min(n as i64 - 1);
         (lo <= hi).then_some((lo as usize, hi as usize))

@@ -68,6 +68,7 @@ pub struct FuseParams {
     /// Cells of one map (`cols · rows`): the stride between a group's variant maps
     /// in the maps buffer.
     pub map_cells: u32,
+    /// Padding to the WGSL struct's size; always 0.
     pub _pad: [u32; 3],
 }
 
@@ -109,6 +110,7 @@ pub struct GpuDispatch {
     pub n_work: u32,
     /// Workgroups along x (the rest go along y).
     pub groups_x: u32,
+    /// Padding to the WGSL struct's size; always 0.
     pub _pad: u32,
 }
 
@@ -129,6 +131,7 @@ pub struct EvalPoint {
     pub pos_mm: [f32; 2],
     /// Index of the stop in the stop buffer.
     pub stop: u32,
+    /// Padding to the WGSL struct's size; always 0.
     pub _pad: u32,
 }
 

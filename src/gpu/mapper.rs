@@ -734,6 +734,41 @@ fn check_group(gi: usize, g: &FuseGroup, net: &Network) -> Result<()> {
     Ok(())
 }
 
+/// Can the GPU mapper hold a `cols × rows` map: the kernel's index range and, given
+/// `max_map_bytes` (the most one batch's maps may take on the device: its storage-binding
+/// and buffer-size limits, and [`GpuMapper::max_gpu_bytes`]), its storage buffer? The
+/// reason when not.
+pub fn map_fits(
+    cols: usize,
+    rows: usize,
+    max_map_bytes: Option<u64>,
+) -> std::result::Result<(), String> {
+    let cells = (cols as u64).saturating_mul(rows as u64);
+    if cols > u32::MAX as usize / 2 || rows > u32::MAX as usize / 2 || cells > u32::MAX as u64 / 4 {
+        return Err(format!(
+            "a {cols}×{rows}-cell map is beyond the GPU kernel's index range"
+        ));
+    }
+    if let Some(max) = max_map_bytes {
+        let bytes = cells.saturating_mul(4);
+        if bytes > max {
+            return Err(format!(
+                "a {cols}×{rows}-cell map needs a {} storage buffer; the GPU mapper binds at most {}",
+                crate::limits::human(bytes),
+                crate::limits::human(max)
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl GpuMapper {
+    /// [`map_fits`] on this mapper's device and memory bound.
+    pub fn fits(&self, cols: usize, rows: usize) -> std::result::Result<(), String> {
+        map_fits(cols, rows, Some(self.maps_cap()))
+    }
+}
+
 /// Rejects inputs the GPU path cannot reproduce the CPU on (non-finite numbers,
 /// maps beyond the kernel's index range).
 fn check_inputs(
@@ -750,13 +785,9 @@ fn check_inputs(
             map.sum.len()
         )));
     }
-    if map.cols > u32::MAX as usize / 2
-        || map.rows > u32::MAX as usize / 2
-        || map.sum.len() > u32::MAX as usize / 4
-    {
+    if let Err(why) = map_fits(map.cols, map.rows, None) {
         return Err(Error::Usage(format!(
-            "a {}×{}-cell map is too large for the GPU mapper (use coarser cells or --backend cpu)",
-            map.cols, map.rows
+            "{why} (use coarser cells or --backend cpu)"
         )));
     }
     let cell_ok = map.cell_mm.is_finite() && map.cell_mm > 0.0;
@@ -783,7 +814,8 @@ fn check_inputs(
             && s.sensors.iter().all(|v| v.is_finite());
         if !finite {
             return Err(Error::Usage(format!(
-                "stop {i}: pose or readings not finite: {s:?}"
+                "stop {i} of the batch: its pose ({} mm, {} mm, {} rad) or readings are not finite numbers",
+                s.x_mm, s.y_mm, s.theta_rad
             )));
         }
     }

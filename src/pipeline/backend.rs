@@ -4,6 +4,7 @@
 use std::str::FromStr;
 
 use crate::fusion::{cpu_mapper, FuseGroup, FusionParams, GlobalMap, MapStop};
+#[cfg(feature = "gpu")]
 use crate::gpu::{GpuContext, GpuMapper};
 use crate::ism::SensorModel;
 use crate::Result;
@@ -12,9 +13,13 @@ use crate::Result;
 /// or `auto` (the GPU when an adapter exists, else the CPU).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum BackendChoice {
+    /// The GPU kernels; an error when no adapter can be had.
     Gpu,
+    /// The CPU on all cores, equal bit for bit to the reference.
     Cpu,
+    /// The single-threaded CPU reference.
     CpuRef,
+    /// The GPU when an adapter exists, else the CPU (all cores) with a notice.
     #[default]
     Auto,
 }
@@ -36,9 +41,10 @@ impl FromStr for BackendChoice {
 pub enum Backend {
     /// The CPU on all cores ([`cpu_mapper::fuse_groups`]): bit for bit the reference.
     Cpu,
-    /// The single-threaded CPU reference ([`cpu_mapper::fuse_stops_multi`]).
+    /// The single-threaded CPU reference ([`cpu_mapper::fuse_groups_ref`]).
     CpuRef,
-    /// The GPU kernels.
+    /// The GPU kernels, with their context and buffers.
+    #[cfg(feature = "gpu")]
     Gpu(Box<GpuMapper>),
 }
 
@@ -46,6 +52,19 @@ impl Backend {
     /// Opens the chosen backend. `auto` falls back to the CPU with a one-line notice
     /// on standard error when no adapter can be had; `gpu` fails instead.
     pub fn open(choice: BackendChoice, verbose: bool) -> Result<Backend> {
+        #[cfg(not(feature = "gpu"))]
+        {
+            let _ = verbose;
+            match choice {
+                BackendChoice::Cpu => Ok(Backend::Cpu),
+                BackendChoice::CpuRef => Ok(Backend::CpuRef),
+                BackendChoice::Gpu => Err(crate::Error::NoAdapter(
+                    "this build of gridfuse has no GPU backend (cargo feature `gpu`)".into(),
+                )),
+                BackendChoice::Auto => Ok(Backend::Cpu),
+            }
+        }
+        #[cfg(feature = "gpu")]
         match choice {
             BackendChoice::Cpu => Ok(Backend::Cpu),
             BackendChoice::CpuRef => Ok(Backend::CpuRef),
@@ -65,15 +84,49 @@ impl Backend {
     }
 
     /// Opens the GPU backend on an existing context (shared with other users of it).
+    #[cfg(feature = "gpu")]
     pub fn on_context(ctx: &GpuContext) -> Result<Backend> {
         Ok(Backend::Gpu(Box::new(GpuMapper::new(ctx)?)))
     }
 
     /// Caps the GPU memory a batch of maps may take (no effect on the CPU backends).
     pub fn set_max_gpu_bytes(&mut self, bytes: u64) {
+        #[cfg(not(feature = "gpu"))]
+        let _ = bytes;
+        #[cfg(feature = "gpu")]
         if let Backend::Gpu(g) = self {
             g.max_gpu_bytes = bytes;
         }
+    }
+
+    /// Opens the chosen backend for a `cols × rows` map with at most `max_gpu_bytes`
+    /// of GPU memory, deciding before any work whether the GPU can hold it: `auto`
+    /// falls back to the CPU with a notice when the map exceeds the bound or the
+    /// adapter's limits (or there is no adapter); `gpu` fails then, naming the limit.
+    pub fn open_for(
+        choice: BackendChoice,
+        verbose: bool,
+        cols: usize,
+        rows: usize,
+        max_gpu_bytes: u64,
+    ) -> Result<Backend> {
+        let mut backend = Backend::open(choice, verbose)?;
+        backend.set_max_gpu_bytes(max_gpu_bytes);
+        #[cfg(not(feature = "gpu"))]
+        let _ = (cols, rows);
+        #[cfg(feature = "gpu")]
+        if let Backend::Gpu(m) = &backend {
+            if let Err(why) = m.fits(cols, rows) {
+                if choice == BackendChoice::Gpu {
+                    return Err(crate::Error::Usage(format!(
+                        "--backend gpu: {why}; use --backend cpu (or auto), coarser cells or a larger --max-gpu-mb"
+                    )));
+                }
+                eprintln!("gridfuse: notice: {why}; mapping on the CPU");
+                return Ok(Backend::Cpu);
+            }
+        }
+        Ok(backend)
     }
 
     /// A short name for messages.
@@ -81,6 +134,7 @@ impl Backend {
         match self {
             Backend::Cpu => format!("cpu ({} threads)", rayon::current_num_threads()),
             Backend::CpuRef => "cpu-ref (1 thread)".into(),
+            #[cfg(feature = "gpu")]
             Backend::Gpu(m) => format!("gpu ({})", m.context().adapter_description()),
         }
     }
@@ -136,6 +190,7 @@ impl Backend {
             (Backend::CpuRef, SensorModel::Analytic(a)) => cpu_mapper::fuse_groups_ref(a, groups),
             (Backend::Cpu, SensorModel::Learned(m)) => cpu_mapper::fuse_groups(&m.network, groups),
             (_, SensorModel::Analytic(a)) => cpu_mapper::fuse_groups(a, groups),
+            #[cfg(feature = "gpu")]
             (Backend::Gpu(g), SensorModel::Learned(m)) => {
                 g.fuse_groups(&m.network, groups)?;
             }

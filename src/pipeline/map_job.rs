@@ -9,6 +9,7 @@ use crate::fusion::cpu_mapper::observed_mask;
 use crate::fusion::metrics::{evaluation_region, region_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
+use crate::output::markdown::MarkdownTable;
 use crate::output::{
     figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table,
 };
@@ -16,6 +17,7 @@ use crate::pipeline::backend::Backend;
 pub use crate::pipeline::stop_selection::{
     select_stops, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, SelectedStops, StopPolicy,
 };
+use crate::progress::{NoProgress, Progress};
 use crate::runlog::RunLog;
 use crate::world::{TruthRaster, World};
 use crate::{Error, Result};
@@ -30,13 +32,17 @@ pub struct MapOptions {
     pub eps: f32,
     /// Optional belief clamp (probabilities).
     pub clamp_belief: Option<(f32, f32)>,
+    /// Stops with a saturated reading.
     pub saturation: SaturationPolicy,
+    /// Which pose each stop is fused at.
     pub poses: PoseSource,
     /// Stops that repeat an already fused one (see [`RepeatRule`]).
     pub repeats: RepeatPolicy,
     /// Cell edge, mm.
     pub cell_mm: f32,
+    /// Map columns (along x).
     pub cols: usize,
+    /// Map rows (along y).
     pub rows: usize,
     /// World position of the map's lower-left corner, mm.
     pub origin_mm: [f32; 2],
@@ -80,11 +86,15 @@ pub fn mean_pose_error(log: &RunLog) -> Option<(f64, f64)> {
 pub struct MapResult {
     /// Folder-friendly name: `bayes`, `pim-tan`, …, `bayes-plain-prior`.
     pub label: String,
+    /// The fusion rule.
     pub rule: FusionRule,
+    /// The prior mode.
     pub prior: PriorMode,
+    /// The map of J-sums.
     pub map: GlobalMap,
     /// p = J⁻¹(S), row-major, row 0 = lowest y.
     pub probabilities: Vec<f32>,
+    /// Quality against the world's ground truth, when there is a world.
     pub metrics: Option<MapMetrics>,
 }
 
@@ -92,6 +102,7 @@ pub struct MapResult {
 pub struct MapJob<'a> {
     /// The inverse sensor model.
     pub model: &'a SensorModel,
+    /// Rules, cells, extent and stop policies.
     pub options: MapOptions,
     /// The world, for metrics (optional for real robots' logs).
     pub world: Option<&'a World>,
@@ -110,12 +121,35 @@ impl MapJob<'_> {
     /// and the stops, so one network evaluation per (cell, stop) updates every map
     /// ([`Backend::fuse_many`]). Metrics are computed in parallel.
     pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
-        let maps = self.fuse(stops, backend)?;
+        self.run_with_progress(stops, backend, &NoProgress)
+    }
+
+    /// [`MapJob::run`], reporting the stops fused so far (over all variants: the length
+    /// is variants × stops) to `progress`.
+    pub fn run_with_progress(
+        &self,
+        stops: &[MapStop],
+        backend: &mut Backend,
+        progress: &dyn Progress,
+    ) -> Result<Vec<MapResult>> {
+        let maps = self.fuse_with_progress(stops, backend, progress)?;
         self.finish(stops, maps)
     }
 
     /// The fusion alone: one J-sum map per variant, in order.
     pub fn fuse(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<GlobalMap>> {
+        self.fuse_with_progress(stops, backend, &NoProgress)
+    }
+
+    /// [`MapJob::fuse`], reporting progress (variants × stops fused so far). The CPU
+    /// backends fuse in order in slices of about 1 % of the stops (the same sums as all
+    /// at once); the GPU fuses all stops in one go and reports at the end.
+    pub fn fuse_with_progress(
+        &self,
+        stops: &[MapStop],
+        backend: &mut Backend,
+        progress: &dyn Progress,
+    ) -> Result<Vec<GlobalMap>> {
         let o = &self.options;
         let params: Vec<FusionParams> = o
             .variants
@@ -133,7 +167,17 @@ impl MapJob<'_> {
             .collect();
         let mut maps =
             vec![GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm); o.variants.len()];
-        backend.fuse_many(&mut maps, self.model, &params, stops)?;
+        let slice = match backend {
+            Backend::Cpu | Backend::CpuRef => stops.len().div_ceil(100).max(1),
+            #[allow(unreachable_patterns)]
+            _ => stops.len().max(1),
+        };
+        let mut done = 0u64;
+        for chunk in stops.chunks(slice) {
+            backend.fuse_many(&mut maps, self.model, &params, chunk)?;
+            done += (chunk.len() * maps.len()) as u64;
+            progress.set_position(done);
+        }
         Ok(maps)
     }
 
@@ -190,30 +234,54 @@ impl MapJob<'_> {
 
 /// Everything `write_outputs` records beside the maps.
 pub struct RunInfo<'a> {
+    /// The run.
     pub log: &'a RunLog,
+    /// The stops that were fused, and what was skipped.
     pub selected: &'a SelectedStops,
+    /// Where the maps were made, for `metrics.json`.
     pub backend: String,
+    /// The options the maps were made with.
     pub options: &'a MapOptions,
+    /// Where the sensor model came from.
     pub model_source: String,
     /// The log file the run was read from: copied byte for byte into the output (a real
     /// robot's extra fields survive). `None` (a simulated run): the log is written.
     pub log_file: Option<&'a Path>,
+    /// The bytes the log was read from (what `log_file` held when read: a pipe or
+    /// standard input cannot be read twice); copied instead of re-reading `log_file`.
+    pub log_bytes: Option<&'a [u8]>,
+}
+
+/// An f32 as the JSON number it prints as (`0.2`, not `0.20000000298023224`).
+pub fn json_f32(v: f32) -> Value {
+    format!("{v}")
+        .parse::<f64>()
+        .ok()
+        .and_then(serde_json::Number::from_f64)
+        .map_or(Value::Null, Value::Number)
 }
 
 fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
     let o = info.options;
+    let f = json_f32;
+    let extent = [
+        o.origin_mm[0],
+        o.origin_mm[1],
+        o.origin_mm[0] + o.cols as f32 * o.cell_mm,
+        o.origin_mm[1] + o.rows as f32 * o.cell_mm,
+    ];
     let mut v = json!({
         "rule": r.rule.name(),
-        "pim_k": r.rule.k(),
         "prior": match r.prior { PriorMode::Model => "model", PriorMode::None => "none" },
         "backend": info.backend,
         "model": info.model_source,
         "poses": match o.poses { PoseSource::Odometry => "odometry", PoseSource::Truth => "truth" },
-        "cell_mm": o.cell_mm,
+        "cell_mm": f(o.cell_mm),
         "size": [o.cols, o.rows],
-        "origin_mm": o.origin_mm,
-        "eps": o.eps,
-        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![a, b]),
+        "origin_mm": o.origin_mm.map(f),
+        "extent_mm": extent.map(f),
+        "eps": f(o.eps),
+        "clamp_belief": o.clamp_belief.map(|(a, b)| vec![f(a), f(b)]),
         "stops_total": info.selected.total,
         "stops_fused": info.selected.stops.len(),
         "stops_skipped": info.selected.skipped_saturated + info.selected.skipped_repeats,
@@ -222,6 +290,9 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
         "saturation": match o.saturation { SaturationPolicy::Skip => "skip", SaturationPolicy::Keep => "keep" },
         "repeats": match o.repeats { RepeatPolicy::Skip(_) => "skip", RepeatPolicy::Fuse => "fuse" },
     });
+    if let FusionRule::PimPower { k } = r.rule {
+        v["pim_k"] = f(k);
+    }
     if let Some((mm, deg)) = mean_pose_error(info.log) {
         v["mean_pose_error_mm"] = json!(mm);
         v["mean_heading_error_deg"] = json!(deg);
@@ -273,24 +344,18 @@ pub fn metrics_table(results: &[MapResult]) -> Table {
     }
 }
 
-/// Markdown table of the results' metrics.
+/// Markdown table of the results' metrics: one row per map.
 pub fn metrics_markdown(results: &[MapResult]) -> String {
     let t = metrics_table(results);
-    let mut s = String::from("| map |");
-    for l in &t.row_labels {
-        s.push_str(&format!(" {l} |"));
-    }
-    s.push_str("\n|---|");
-    s.push_str(&"---|".repeat(t.row_labels.len()));
-    s.push('\n');
+    let mut header = vec!["map".to_string()];
+    header.extend(t.row_labels.iter().cloned());
+    let mut md = MarkdownTable::new(header);
     for (r, cells) in results.iter().zip(&t.cells) {
-        s.push_str(&format!("| {} |", r.label));
-        for c in cells {
-            s.push_str(&format!(" {c} |"));
-        }
-        s.push('\n');
+        let mut row = vec![r.label.clone()];
+        row.extend(cells.iter().cloned());
+        md.rows.push(row);
     }
-    s
+    md.render()
 }
 
 /// Writes the output folder atomically: with one variant its files sit in `out`;
@@ -303,8 +368,18 @@ pub fn write_outputs(
     info: &RunInfo,
     world: Option<&World>,
 ) -> Result<()> {
-    guard_replace(out)?;
     let dir = AtomicDir::create(out)?;
+    fill_outputs(&dir, results, info, world).map_err(|e| dir.rename_error(e))?;
+    dir.commit()?;
+    Ok(())
+}
+
+fn fill_outputs(
+    dir: &AtomicDir,
+    results: &[MapResult],
+    info: &RunInfo,
+    world: Option<&World>,
+) -> Result<()> {
     if results.len() == 1 {
         write_map_files(dir.path(), &results[0], info)?;
     } else {
@@ -348,33 +423,13 @@ pub fn write_outputs(
             serde_json::to_string_pretty(&json!({ "maps": all })).expect("JSON of plain values");
         crate::output::write_bytes(dir.join("metrics.json"), format!("{text}\n").as_bytes())?;
     }
-    match info.log_file {
-        Some(src) => {
+    match (info.log_bytes, info.log_file) {
+        (Some(bytes), _) => crate::output::write_bytes(dir.join("run.jsonl"), bytes)?,
+        (None, Some(src)) => {
             let bytes = std::fs::read(src).map_err(|e| Error::io(src, e))?;
             crate::output::write_bytes(dir.join("run.jsonl"), &bytes)?;
         }
-        None => info.log.save(&dir.join("run.jsonl"))?,
+        (None, None) => info.log.save(&dir.join("run.jsonl"))?,
     }
-    dir.commit()?;
     Ok(())
-}
-
-/// An existing output folder is replaced whole at commit: refuse unless it is empty
-/// or an earlier gridfuse output (it holds `run.jsonl`), so a typo cannot wipe a folder.
-fn guard_replace(out: &Path) -> Result<()> {
-    if !out.is_dir() {
-        return Ok(());
-    }
-    let empty = std::fs::read_dir(out)
-        .map_err(|e| Error::io(out, e))?
-        .next()
-        .is_none();
-    if empty || out.join("run.jsonl").is_file() {
-        Ok(())
-    } else {
-        Err(Error::Usage(format!(
-            "refusing to replace {}: it exists and is not a gridfuse output folder (no run.jsonl)",
-            out.display()
-        )))
-    }
 }

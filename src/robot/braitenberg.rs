@@ -1,4 +1,4 @@
-//! Braitenberg obstacle avoidance with seeded wandering (paper §VI, [14]; DESIGN §5).
+//! Braitenberg obstacle avoidance with seeded wandering (paper §VI, ref. 14; DESIGN §5).
 //!
 //! Wheel speeds come from Webots' khepera controller matrix applied to (1 − s/512), so
 //! an obstacle on one side speeds up the wheel on that side and slows the other. To
@@ -6,6 +6,12 @@
 //! random wander turns that start now and then and last a few steps, and an escape
 //! manoeuvre (back off, then spin a random angle) after a bump or when the robot has
 //! not got anywhere for a while (see [`ExploreParams::stuck_window_steps`]).
+//!
+//! This wanderer gets trapped in some worlds (it sat in a 94 mm gap between a small
+//! circle and a wall for a fifth of its stops, and never passes a 95 mm pinch); the
+//! default explorer is [`crate::robot::frontier`], which uses the same matrix. This one
+//! stays for comparison (`--explorer braitenberg`); its stuck detection parameters are
+//! shared by both.
 
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -67,6 +73,7 @@ impl Default for ExploreParams {
 /// The explorer's state between steps.
 #[derive(Debug, Clone, Default)]
 pub struct Explorer {
+    /// The coefficients and wandering parameters.
     pub params: ExploreParams,
     wander: f64,
     wander_left: u32,
@@ -74,6 +81,7 @@ pub struct Explorer {
 }
 
 impl Explorer {
+    /// A fresh explorer.
     pub fn new(params: ExploreParams) -> Self {
         Explorer {
             params,

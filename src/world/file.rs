@@ -20,10 +20,30 @@
 //! polystyrene = 2.4
 //! ```
 
+#[cfg(feature = "world-files")]
 use std::collections::BTreeMap;
 
-use serde::Deserialize;
+#[cfg(feature = "world-files")]
+use serde::{Deserialize, Deserializer};
+#[cfg(feature = "world-files")]
 use toml::Spanned;
+
+/// A list of exactly `N` numbers (`[x, y]`, `[x, y, heading]`): more or fewer is an
+/// error naming the count, not silently cut.
+#[cfg(feature = "world-files")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Exact<const N: usize>(pub [f64; N]);
+
+#[cfg(feature = "world-files")]
+impl<'de, const N: usize> Deserialize<'de> for Exact<N> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = Vec::<f64>::deserialize(d)?;
+        let what = format!("{N} numbers");
+        <[f64; N]>::try_from(v.as_slice())
+            .map(Exact)
+            .map_err(|_| serde::de::Error::invalid_length(v.len(), &what.as_str()))
+    }
+}
 
 /// Default wall thickness, mm.
 pub const DEFAULT_WALL_THICKNESS_MM: f64 = 10.0;
@@ -32,11 +52,12 @@ pub const DEFAULT_WALL_THICKNESS_MM: f64 = 10.0;
 /// 706.5 where wood reads about 290 (DESIGN §3).
 pub const BUILTIN_MATERIALS: [(&str, f64); 2] = [("wood", 1.0), ("polystyrene", 1.7)];
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct WorldFile {
     pub name: Option<String>,
-    pub size_mm: Spanned<[f64; 2]>,
+    pub size_mm: Spanned<Exact<2>>,
     pub start: Spanned<StartSpec>,
     #[serde(default)]
     pub wall: Vec<Spanned<WallSpec>>,
@@ -48,41 +69,47 @@ pub(crate) struct WorldFile {
     pub materials: BTreeMap<String, Spanned<f64>>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct StartSpec {
-    pub pose: [f64; 3],
+    pub pose: Exact<3>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct WallSpec {
-    pub from: [f64; 2],
-    pub to: [f64; 2],
+    pub from: Exact<2>,
+    pub to: Exact<2>,
     pub thickness_mm: Option<f64>,
     pub material: Option<String>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct RectSpec {
-    pub center: [f64; 2],
-    pub size: [f64; 2],
+    pub center: Exact<2>,
+    pub size: Exact<2>,
     pub angle_deg: Option<f64>,
     pub material: Option<String>,
 }
 
+#[cfg(feature = "world-files")]
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(crate) struct CircleSpec {
-    pub center: [f64; 2],
+    pub center: Exact<2>,
     pub radius_mm: f64,
     pub material: Option<String>,
 }
 
+#[cfg(feature = "world-files")]
 pub(crate) use crate::error::line_of;
 
 /// The field a TOML/serde error message talks about, if it names one.
+#[cfg(feature = "world-files")]
 pub(crate) fn field_of(message: &str, text: &str, span: Option<std::ops::Range<usize>>) -> String {
     for pat in ["unknown field `", "missing field `", "duplicate field `"] {
         if let Some(i) = message.find(pat) {
