@@ -10,7 +10,8 @@
 //! The pipeline, one module per stage:
 //! [`world`] → [`robot`] (simulator) → [`odometry`] → [`runlog`] → [`ism`] (the network)
 //! → [`fusion`] (CPU reference) / `gpu` (kernels) → [`output`], tied together by
-//! [`pipeline`]. File formats: `docs/FORMATS.md` in the repository.
+//! [`pipeline`]; `batch` (with the `cli` feature) runs many of them on one backend.
+//! File formats: `docs/FORMATS.md` in the repository.
 //!
 //! Units: millimetres and radians inside the code; degrees only in files and on the
 //! command line. World frame: x right, y up, heading counter-clockwise from +x. Robot
@@ -58,6 +59,8 @@
 #![allow(clippy::needless_range_loop)]
 #![warn(missing_docs)]
 
+#[cfg(feature = "cli")]
+pub mod batch;
 #[cfg(feature = "cli")]
 #[doc(hidden)]
 pub mod cli;

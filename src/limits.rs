@@ -11,7 +11,7 @@
 //! |---|---|---|
 //! | memory a command plans to use | 4 GiB ([`DEFAULT_MAX_MEMORY`]) | `--max-memory SIZE` |
 //! | cells per map | 400 M ([`MAX_MAP_CELLS`]) | fixed |
-//! | GPU tile lists and spans per batch of stops | 256 MiB ([`MAX_BATCH_BYTES`]) | fixed (batches shrink) |
+//! | GPU memory one batch of maps may take | 1 GiB (`gpu::mapper::DEFAULT_MAX_GPU_BYTES`) | `--max-gpu-mb` (`map`, `fuse`, `batch`, `bench`); bigger batches are split |
 //! | stops per run | 10 M ([`MAX_STOPS`]) | fixed |
 //! | motion steps per stop | 10 000 ([`MAX_STEPS_PER_STOP`]) | fixed |
 //! | obstacles per world | 200 000 ([`MAX_OBSTACLES`]) | fixed |
@@ -148,9 +148,6 @@ impl MemoryBudget {
     }
 }
 
-/// Bytes of tile lists and spans the GPU mapper prepares per submit (a batch of
-/// stops); batches shrink to stay under it when discs span many cells.
-pub const MAX_BATCH_BYTES: u64 = 256 << 20;
 /// Bytes per map cell a mapping job keeps per variant (J-sums and probabilities, f32).
 pub const MAP_BYTES_PER_CELL_PER_VARIANT: u64 = 8;
 /// Bytes per map cell a mapping job without a world needs once, whatever the

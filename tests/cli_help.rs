@@ -79,7 +79,12 @@ fn the_readme_lists_every_command_with_the_options_its_help_shows() {
     );
     for (name, flags) in &listed {
         let help = help_flags(name);
-        assert!(help.len() >= 2, "{name}: parsed no options from its help");
+        // A command with no options (batch-merge) is listed as "(none)"; a parse that
+        // found nothing where the README lists options fails below as "stale".
+        assert!(
+            !help.is_empty() || flags.is_empty(),
+            "{name}: parsed no options from its help"
+        );
         let missing: Vec<_> = help.difference(flags).collect();
         let stale: Vec<_> = flags.difference(&help).collect();
         assert!(

@@ -693,9 +693,10 @@ fn simulate_to_stdout_writes_the_log_there() {
     assert!(snapshot(tmp.path()).is_empty());
 }
 
-/// `auto` decides before simulating: a map beyond the GPU's limits (here its tile
-/// index range, on any adapter) is mapped on the CPU with a notice; `gpu` refuses
-/// at once, before the simulation.
+/// `auto` decides before simulating: a map beyond the GPU memory bound (here an
+/// 800x800 map, 2.4 MiB, against `--max-gpu-mb 1`, whose half holds the maps: the
+/// same on any adapter) is mapped on the CPU with a notice; `gpu` refuses at once,
+/// before the simulation.
 #[test]
 fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
     let tmp = tempfile::tempdir().unwrap();
@@ -705,12 +706,8 @@ fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
             "map",
             "--stops",
             "5",
-            "--size",
-            "600000x2",
-            // The 2-row strip through the run's stops (a map with no stop on it is
-            // an error).
-            "--origin-mm",
-            "-100000,420",
+            "--max-gpu-mb",
+            "1",
             "--backend",
             "auto",
             "--out",
@@ -727,8 +724,8 @@ fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
             "map",
             "--stops",
             "5",
-            "--size",
-            "600000x2",
+            "--max-gpu-mb",
+            "1",
             "--backend",
             "gpu",
             "--out",
@@ -748,15 +745,11 @@ fn auto_falls_back_to_the_cpu_for_a_map_too_large_for_the_gpu() {
 #[test]
 fn gpu_limits_are_checked_from_the_adapter() {
     // lavapipe binds storage buffers up to 128 MiB: 36 M cells do not fit.
-    let lavapipe = wgpu::Limits {
-        max_storage_buffer_binding_size: 128 << 20,
-        max_buffer_size: (2u64 << 30) - 1,
-        ..wgpu::Limits::default()
-    };
-    let e = gridfuse::gpu::mapper::map_fits(6000, 6000, Some(&lavapipe)).unwrap_err();
+    let lavapipe: u64 = 128 << 20;
+    let e = gridfuse::gpu::mapper::map_fits(6000, 6000, Some(lavapipe)).unwrap_err();
     assert!(e.contains("6000×6000") && e.contains("128.0 MiB"), "{e}");
-    assert!(gridfuse::gpu::mapper::map_fits(800, 800, Some(&lavapipe)).is_ok());
-    assert!(gridfuse::gpu::mapper::map_fits(600_000, 2, None).is_err());
+    assert!(gridfuse::gpu::mapper::map_fits(800, 800, Some(lavapipe)).is_ok());
+    assert!(gridfuse::gpu::mapper::map_fits(u32::MAX as usize, 2, None).is_err());
 }
 
 #[test]

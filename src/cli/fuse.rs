@@ -32,6 +32,11 @@ pub struct Args {
     pub no_world: bool,
     #[command(flatten)]
     pub map: MapArgs,
+    /// GPU memory the maps may take, MB: a map beyond it (or beyond the adapter's
+    /// storage-buffer limit) is made on the CPU with `--backend auto`, refused with
+    /// `--backend gpu`.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_gpu_mb: u64,
     /// Output folder (written atomically).
     #[arg(long)]
     pub out: PathBuf,
@@ -106,7 +111,13 @@ pub fn run(a: Args) -> Result<()> {
         .options_for_log(world.as_ref(), &log, &a.log, model.radius_mm())?;
     a.map
         .check_memory(&options, world.is_some(), bytes.len() as u64)?;
-    let mut backend = Backend::open_for(a.map.backend, a.map.verbose, options.cols, options.rows)?;
+    let mut backend = Backend::open_for(
+        a.map.backend,
+        a.map.verbose,
+        options.cols,
+        options.rows,
+        a.max_gpu_mb.saturating_mul(1 << 20),
+    )?;
     map_log_bytes(
         &log,
         Some(&a.log),

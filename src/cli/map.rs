@@ -26,6 +26,11 @@ pub struct Args {
     pub run: RunArgs,
     #[command(flatten)]
     pub map: MapArgs,
+    /// GPU memory the maps may take, MB: a map beyond it (or beyond the adapter's
+    /// storage-buffer limit) is made on the CPU with `--backend auto`, refused with
+    /// `--backend gpu`.
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u64).range(1..))]
+    pub max_gpu_mb: u64,
     /// Output folder (written atomically: complete or not at all).
     #[arg(long)]
     pub out: PathBuf,
@@ -105,9 +110,12 @@ pub fn map_log_bytes(
         m.quiet.quiet,
         "fusing stops",
     );
-    let results = job.run_with_progress(&selected.stops, backend, &bar)?;
+    let maps = job.fuse_with_progress(&selected.stops, backend, &bar)?;
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
+    let t1 = std::time::Instant::now();
+    let results = job.finish(&selected.stops, maps)?;
+    let metrics_s = t1.elapsed().as_secs_f64();
     let info = RunInfo {
         log_file,
         log_bytes,
@@ -117,7 +125,14 @@ pub fn map_log_bytes(
         options: &options,
         model_source: m.model_source(),
     };
+    let t2 = std::time::Instant::now();
     write_outputs(out, &results, &info, world)?;
+    if m.verbose {
+        eprintln!(
+            "gridfuse: fusion {secs:.2} s, metrics {metrics_s:.2} s, output files {:.2} s",
+            t2.elapsed().as_secs_f64()
+        );
+    }
     println!(
         "fused {} of {} stops ({} skipped: saturated, {} repeats) into {}x{} cells of {} mm on {} in {:.2} s -> {}",
         selected.stops.len(),
@@ -159,7 +174,13 @@ pub fn run(a: Args) -> Result<()> {
     .collect();
     check_not_input("--out", &a.out, &inputs)?;
     AtomicDir::check_target(&a.out)?;
-    let mut backend = Backend::open_for(a.map.backend, a.map.verbose, options.cols, options.rows)?;
+    let mut backend = Backend::open_for(
+        a.map.backend,
+        a.map.verbose,
+        options.cols,
+        options.rows,
+        a.max_gpu_mb.saturating_mul(1 << 20),
+    )?;
     let cfg = a.run.config()?;
     let (log, summary) = simulate(&world, &IrModel::default(), &cfg);
     println!("{}", summary_line(&world, &log, &summary));

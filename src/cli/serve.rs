@@ -24,7 +24,8 @@ pub struct Args {
     /// Data folder: runs and maps (created if missing).
     #[arg(long, default_value = "gridfuse-data")]
     pub data: PathBuf,
-    /// gpu, cpu, or auto (the GPU when an adapter exists, else the CPU with a notice).
+    /// gpu, cpu (all cores), cpu-ref (the single-threaded reference), or auto (the GPU
+    /// when an adapter exists, else the CPU with a notice).
     #[arg(long, default_value = "auto")]
     pub backend: BackendChoice,
     /// Largest request body (a run log), e.g. 64MiB; larger ones get 413.

@@ -108,8 +108,9 @@ impl RunArgs {
         umbmark_calibration(wheels, self.seed)
     }
 
-    /// The simulation configuration.
-    pub fn config(&self) -> Result<SimConfig> {
+    /// Checks the values without running anything (what [`RunArgs::config`] checks
+    /// before UMBmark and the calibration file).
+    pub fn check(&self) -> Result<()> {
         if !(self.recalibrate_mm.is_finite() && self.recalibrate_mm >= 0.0) {
             return Err(Error::Usage(format!(
                 "--recalibrate-mm must be >= 0, got {}",
@@ -120,6 +121,12 @@ impl RunArgs {
             return Err(Error::Usage("--steps-per-stop must be at least 1".into()));
         }
         crate::limits::check_run(self.stops, self.steps_per_stop)?;
+        self.wheels().map(|_| ())
+    }
+
+    /// The simulation configuration.
+    pub fn config(&self) -> Result<SimConfig> {
+        self.check()?;
         let wheels = self.wheels()?;
         let calibration = self.calibration(&wheels)?;
         Ok(SimConfig {

@@ -2,10 +2,11 @@
 
 use std::path::Path;
 
+use rayon::prelude::*;
 use serde_json::{json, Value};
 
 use crate::fusion::cpu_mapper::observed_mask;
-use crate::fusion::metrics::{map_metrics, MapMetrics};
+use crate::fusion::metrics::{evaluation_region, region_metrics, MapMetrics};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
 use crate::output::markdown::MarkdownTable;
@@ -116,20 +117,73 @@ pub fn variant_label(rule: FusionRule, prior: PriorMode) -> String {
 }
 
 impl MapJob<'_> {
-    /// Fuses the stops with every variant on `backend`.
+    /// Fuses the stops with every variant on `backend`: all variants share the grid
+    /// and the stops, so one network evaluation per (cell, stop) updates every map
+    /// ([`Backend::fuse_many`]). Metrics are computed in parallel.
     pub fn run(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<MapResult>> {
         self.run_with_progress(stops, backend, &NoProgress)
     }
 
     /// [`MapJob::run`], reporting the stops fused so far (over all variants: the length
-    /// is variants × stops) to `progress`. The CPU fuses in order in slices of about
-    /// 1 % of the stops (the same sums as all at once); the GPU reports per variant.
+    /// is variants × stops) to `progress`.
     pub fn run_with_progress(
         &self,
         stops: &[MapStop],
         backend: &mut Backend,
         progress: &dyn Progress,
     ) -> Result<Vec<MapResult>> {
+        let maps = self.fuse_with_progress(stops, backend, progress)?;
+        self.finish(stops, maps)
+    }
+
+    /// The fusion alone: one J-sum map per variant, in order.
+    pub fn fuse(&self, stops: &[MapStop], backend: &mut Backend) -> Result<Vec<GlobalMap>> {
+        self.fuse_with_progress(stops, backend, &NoProgress)
+    }
+
+    /// [`MapJob::fuse`], reporting progress (variants × stops fused so far). The CPU
+    /// backends fuse in order in slices of about 1 % of the stops (the same sums as all
+    /// at once); the GPU fuses all stops in one go and reports at the end.
+    pub fn fuse_with_progress(
+        &self,
+        stops: &[MapStop],
+        backend: &mut Backend,
+        progress: &dyn Progress,
+    ) -> Result<Vec<GlobalMap>> {
+        let o = &self.options;
+        let params: Vec<FusionParams> = o
+            .variants
+            .iter()
+            .map(|&(rule, prior)| {
+                FusionParams::new(
+                    rule,
+                    prior,
+                    self.model.prior(),
+                    o.eps,
+                    o.clamp_belief,
+                    self.model.radius_mm(),
+                )
+            })
+            .collect();
+        let mut maps =
+            vec![GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm); o.variants.len()];
+        let slice = match backend {
+            Backend::Cpu | Backend::CpuRef => stops.len().div_ceil(100).max(1),
+            #[allow(unreachable_patterns)]
+            _ => stops.len().max(1),
+        };
+        let mut done = 0u64;
+        for chunk in stops.chunks(slice) {
+            backend.fuse_many(&mut maps, self.model, &params, chunk)?;
+            done += (chunk.len() * maps.len()) as u64;
+            progress.set_position(done);
+        }
+        Ok(maps)
+    }
+
+    /// Turns fused maps (one per variant, in order) into results with probabilities
+    /// and metrics (against the world, when one is known).
+    pub fn finish(&self, stops: &[MapStop], maps: Vec<GlobalMap>) -> Result<Vec<MapResult>> {
         let o = &self.options;
         let observed = {
             let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
@@ -144,54 +198,37 @@ impl MapJob<'_> {
                 [o.origin_mm[0] as f64, o.origin_mm[1] as f64],
             )
         });
-        let mut results = Vec::new();
-        let mut done = 0u64;
-        for &(rule, prior) in &o.variants {
-            let params = FusionParams::new(
-                rule,
-                prior,
-                self.model.prior(),
-                o.eps,
-                o.clamp_belief,
-                self.model.radius_mm(),
-            );
-            let mut map = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-            let slice = match backend {
-                Backend::Cpu => stops.len().div_ceil(100).max(1),
-                #[allow(unreachable_patterns)]
-                _ => stops.len().max(1),
-            };
-            for chunk in stops.chunks(slice) {
-                backend.fuse(&mut map, self.model, &params, chunk)?;
-                done += chunk.len() as u64;
-                progress.set_position(done);
-            }
-            let probabilities = map.probabilities(rule);
-            let metrics = match (&truth, self.world) {
-                (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
-                    Some(start) => Some(map_metrics(
-                        &probabilities,
-                        &t.cells,
-                        o.cols,
-                        o.rows,
-                        start,
-                        o.cell_mm,
-                        &observed,
-                    )?),
-                    None => None,
-                },
-                _ => None,
-            };
-            results.push(MapResult {
-                label: variant_label(rule, prior),
-                rule,
-                prior,
-                map,
-                probabilities,
-                metrics,
-            });
-        }
-        Ok(results)
+        // The evaluation region depends on the world and grid only: once for all maps.
+        let region = match (&truth, self.world) {
+            (Some(t), Some(w)) => match t.cell_of([w.start.x, w.start.y]) {
+                Some(start) => Some(evaluation_region(
+                    &t.cells, o.cols, o.rows, start, o.cell_mm,
+                )?),
+                None => None,
+            },
+            _ => None,
+        };
+        o.variants
+            .par_iter()
+            .zip(maps)
+            .map(|(&(rule, prior), map)| {
+                let probabilities = map.probabilities(rule);
+                let metrics = match (&truth, &region) {
+                    (Some(t), Some(region)) => {
+                        Some(region_metrics(&probabilities, &t.cells, region, &observed))
+                    }
+                    _ => None,
+                };
+                Ok(MapResult {
+                    label: variant_label(rule, prior),
+                    rule,
+                    prior,
+                    map,
+                    probabilities,
+                    metrics,
+                })
+            })
+            .collect()
     }
 }
 
@@ -361,11 +398,14 @@ fn fill_outputs(
                 image: GreyImage::from_truth(&t.cells, m.cols, m.rows),
             });
         }
-        let mut all = Vec::new();
-        for r in results {
+        // Each map's files in parallel (PNG encoding dominates).
+        results.par_iter().try_for_each(|r| {
             let sub = dir.join(&r.label);
             std::fs::create_dir_all(&sub).map_err(|e| Error::io(&sub, e))?;
-            write_map_files(&sub, r, info)?;
+            write_map_files(&sub, r, info)
+        })?;
+        let mut all = Vec::new();
+        for r in results {
             panels.push(Panel {
                 label: r.label.clone(),
                 image: GreyImage::from_map(&r.probabilities, r.map.cols, r.map.rows),

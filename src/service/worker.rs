@@ -7,17 +7,20 @@ use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
+use rayon::prelude::*;
+
 use serde_json::Value;
 
 use crate::cli::map_args::{check_fusable, MapArgs};
 use crate::fusion::cpu_mapper::for_each_disc_cell;
-use crate::fusion::GlobalMap;
+use crate::fusion::{FuseGroup, FusionParams, GlobalMap};
 use crate::ism::SensorModel;
 use crate::limits::MemoryBudget;
 use crate::pipeline::map_job::{select_stops, write_outputs, RunInfo, SelectedStops};
 use crate::pipeline::{Backend, MapGrid, MapJob, MapOptions, StopsOutside};
 use crate::runlog::RunLog;
 use crate::service::jobs::{JobState, MapRecord};
+use crate::service::run_cache::CachedRun;
 use crate::service::Service;
 use crate::world::World;
 use crate::{Error, Result};
@@ -103,9 +106,43 @@ pub struct JobOutcome {
     pub cell_updates: u64,
 }
 
-/// The worker's state: the backend and the models loaded so far.
+/// A job ready to fuse: its options resolved against its run.
+struct Ready {
+    /// Index in the batch.
+    index: usize,
+    args: MapArgs,
+    model: Arc<SensorModel>,
+    model_key: String,
+    run: Arc<CachedRun>,
+    plan: Plan,
+    params: Vec<FusionParams>,
+    /// On the CPU although the worker has a GPU (the map exceeds the adapter's limits).
+    on_cpu: bool,
+}
+
+/// Jobs fused together from one network evaluation per (cell, stop): one run, one
+/// model, one grid, one stop selection.
+struct Group {
+    /// Indices into the ready jobs, with their number of maps.
+    members: Vec<(usize, usize)>,
+    maps: Vec<GlobalMap>,
+    params: Vec<FusionParams>,
+}
+
+fn grid_key(o: &MapOptions) -> (usize, usize, u32, [u32; 2]) {
+    (
+        o.cols,
+        o.rows,
+        o.cell_mm.to_bits(),
+        o.origin_mm.map(f32::to_bits),
+    )
+}
+
+/// The worker's state: the backend, a CPU backend for maps the GPU cannot hold, and
+/// the models loaded so far.
 pub struct Worker {
     backend: Backend,
+    cpu: Backend,
     models: HashMap<String, Arc<SensorModel>>,
 }
 
@@ -114,78 +151,229 @@ impl Worker {
     pub fn new(backend: Backend) -> Worker {
         Worker {
             backend,
+            cpu: Backend::Cpu,
             models: HashMap::new(),
         }
     }
 
     /// The model `args` name, loaded once.
-    pub fn model(&mut self, args: &MapArgs) -> Result<Arc<SensorModel>> {
+    fn model(&mut self, args: &MapArgs) -> Result<(Arc<SensorModel>, String)> {
         let key = format!("{}|{}", args.ism, args.model_source());
         if let Some(m) = self.models.get(&key) {
-            return Ok(m.clone());
+            return Ok((m.clone(), key));
         }
         let m = Arc::new(args.load_model()?);
-        self.models.insert(key, m.clone());
-        Ok(m)
+        self.models.insert(key.clone(), m.clone());
+        Ok((m, key))
     }
 
-    /// Maps a batch of jobs taken from the queue, one result per job in order. The
-    /// one place that decides how a batch runs on the backend.
-    pub fn run_batch(&mut self, service: &Service, jobs: &[MapRecord]) -> Vec<Result<JobOutcome>> {
-        jobs.iter().map(|j| self.run_one(service, j)).collect()
-    }
-
-    fn run_one(&mut self, service: &Service, job: &MapRecord) -> Result<JobOutcome> {
+    fn prepare(&mut self, service: &Service, index: usize, job: &MapRecord) -> Result<Ready> {
         let args = crate::service::options::MapRequest::from_normalised(&job.options)?;
-        let model = self.model(&args)?;
+        let (model, model_key) = self.model(&args)?;
         let run = service.run(&job.run)?;
-        let p = plan(&run.log, &args, &model, service.config.max_cells)?;
-        let o = &p.options;
+        let plan = plan(&run.log, &args, &model, service.config.max_cells)?;
+        let o = &plan.options;
+        let params = o
+            .variants
+            .iter()
+            .map(|&(rule, prior)| {
+                FusionParams::new(
+                    rule,
+                    prior,
+                    model.prior(),
+                    o.eps,
+                    o.clamp_belief,
+                    model.radius_mm(),
+                )
+            })
+            .collect();
         #[cfg(feature = "gpu")]
-        let mut cpu = None;
-        #[cfg(feature = "gpu")]
-        let backend = match &self.backend {
-            Backend::Gpu(g) if g.fits(o.cols, o.rows).is_err() => cpu.insert(Backend::Cpu),
-            _ => &mut self.backend,
-        };
+        let on_cpu = matches!(&self.backend, Backend::Gpu(g) if g.fits(o.cols, o.rows).is_err());
         #[cfg(not(feature = "gpu"))]
-        let backend = &mut self.backend;
-        let job_run = MapJob {
-            model: &model,
-            options: o.clone(),
-            world: p.world.as_ref(),
-        };
-        let results = job_run.run(&p.selected.stops, backend)?;
-        let info = RunInfo {
-            log: &run.log,
-            selected: &p.selected,
-            backend: backend.describe_for(&model),
-            options: o,
-            model_source: args.model_source(),
-            log_file: None,
-            log_bytes: Some(&run.bytes),
-        };
-        write_outputs(
-            &service.store.out_dir(&job.id),
-            &results,
-            &info,
-            p.world.as_ref(),
-        )?;
-        let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
-        let mut per_variant = 0u64;
-        for s in &p.selected.stops {
-            for_each_disc_cell(&probe, s, model.radius_mm(), |_, _, _| per_variant += 1);
-        }
-        Ok(JobOutcome {
-            metrics: service.store.metrics(&job.id)?,
-            cell_updates: per_variant * o.variants.len() as u64,
+        let on_cpu = false;
+        Ok(Ready {
+            index,
+            args,
+            model,
+            model_key,
+            run,
+            plan,
+            params,
+            on_cpu,
         })
+    }
+
+    /// Maps a batch of jobs taken from the queue, one result per job in order: the
+    /// batch machinery's way. Jobs that share a run, a model, a grid and a stop
+    /// selection form one map group (one network evaluation for all their maps); the
+    /// groups of one model are fused with one [`Backend::fuse_groups`] call (on the
+    /// GPU: stop k of every map in one dispatch); metrics and output folders are then
+    /// made in parallel.
+    pub fn run_batch(&mut self, service: &Service, jobs: &[MapRecord]) -> Vec<Result<JobOutcome>> {
+        let mut out: Vec<Option<Result<JobOutcome>>> = jobs.iter().map(|_| None).collect();
+        let mut ready: Vec<Ready> = Vec::new();
+        for (i, j) in jobs.iter().enumerate() {
+            match self.prepare(service, i, j) {
+                Ok(r) => ready.push(r),
+                Err(e) => out[i] = Some(Err(e)),
+            }
+        }
+        let mut groups: Vec<Group> = Vec::new();
+        let mut group_of: Vec<usize> = Vec::new();
+        for (ri, r) in ready.iter().enumerate() {
+            let o = &r.plan.options;
+            let joins = groups.iter().position(|g| {
+                let first = &ready[g.members[0].0];
+                first.model_key == r.model_key
+                    && first.on_cpu == r.on_cpu
+                    && Arc::ptr_eq(&first.run, &r.run)
+                    && grid_key(&first.plan.options) == grid_key(o)
+                    && first.plan.options.stop_policy() == o.stop_policy()
+            });
+            let gi = joins.unwrap_or_else(|| {
+                groups.push(Group {
+                    members: Vec::new(),
+                    maps: Vec::new(),
+                    params: Vec::new(),
+                });
+                groups.len() - 1
+            });
+            let g = &mut groups[gi];
+            g.members.push((ri, r.params.len()));
+            for p in &r.params {
+                g.maps
+                    .push(GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm));
+                g.params.push(*p);
+            }
+            group_of.push(gi);
+        }
+        // One fusion call per (model, backend) over the groups.
+        let mut failed: Vec<Option<String>> = vec![None; groups.len()];
+        let mut done_keys: Vec<(String, bool)> = Vec::new();
+        for gi in 0..groups.len() {
+            let first = &ready[groups[gi].members[0].0];
+            let key = (first.model_key.clone(), first.on_cpu);
+            if done_keys.contains(&key) {
+                continue;
+            }
+            done_keys.push(key.clone());
+            let model = first.model.clone();
+            let idx: Vec<usize> = (0..groups.len())
+                .filter(|&i| {
+                    let f = &ready[groups[i].members[0].0];
+                    (f.model_key.clone(), f.on_cpu) == key
+                })
+                .collect();
+            let result = {
+                let mut fgs: Vec<FuseGroup> = groups
+                    .iter_mut()
+                    .enumerate()
+                    .filter(|(i, _)| idx.contains(i))
+                    .map(|(_, g)| FuseGroup {
+                        maps: &mut g.maps,
+                        params: &g.params,
+                        stops: &ready[g.members[0].0].plan.selected.stops,
+                    })
+                    .collect();
+                let backend = if key.1 {
+                    &mut self.cpu
+                } else {
+                    &mut self.backend
+                };
+                backend.fuse_groups(&model, &mut fgs)
+            };
+            if let Err(e) = result {
+                for &i in &idx {
+                    failed[i] = Some(e.to_string());
+                }
+            }
+        }
+        // Each job's maps back out of its group.
+        let mut finished: Vec<(usize, Vec<GlobalMap>)> = Vec::new();
+        for (gi, g) in groups.into_iter().enumerate() {
+            let mut maps = g.maps.into_iter();
+            for (ri, n) in g.members {
+                let ms: Vec<GlobalMap> = maps.by_ref().take(n).collect();
+                match &failed[gi] {
+                    Some(e) => out[ready[ri].index] = Some(Err(Error::Usage(e.clone()))),
+                    None => finished.push((ri, ms)),
+                }
+            }
+        }
+        let describe = |r: &Ready| {
+            if r.on_cpu {
+                self.cpu.describe_for(&r.model)
+            } else {
+                self.backend.describe_for(&r.model)
+            }
+        };
+        let described: Vec<String> = ready.iter().map(describe).collect();
+        let written: Vec<(usize, Result<JobOutcome>)> = finished
+            .into_par_iter()
+            .map(|(ri, maps)| {
+                let r = &ready[ri];
+                (
+                    r.index,
+                    finish_job(service, &jobs[r.index], r, maps, &described[ri]),
+                )
+            })
+            .collect();
+        for (i, r) in written {
+            out[i] = Some(r);
+        }
+        out.into_iter()
+            .map(|r| {
+                r.unwrap_or_else(|| Err(Error::Usage("internal error: a job was not run".into())))
+            })
+            .collect()
     }
 
     /// Where maps are made, for `/metrics` and the page.
     pub fn backend(&self) -> &Backend {
         &self.backend
     }
+}
+
+/// Metrics and the output folder of one fused job.
+fn finish_job(
+    service: &Service,
+    job: &MapRecord,
+    r: &Ready,
+    maps: Vec<GlobalMap>,
+    backend: &str,
+) -> Result<JobOutcome> {
+    let p = &r.plan;
+    let o = &p.options;
+    let map_job = MapJob {
+        model: &r.model,
+        options: o.clone(),
+        world: p.world.as_ref(),
+    };
+    let results = map_job.finish(&p.selected.stops, maps)?;
+    let info = RunInfo {
+        log: &r.run.log,
+        selected: &p.selected,
+        backend: backend.to_string(),
+        options: o,
+        model_source: r.args.model_source(),
+        log_file: None,
+        log_bytes: Some(&r.run.bytes),
+    };
+    write_outputs(
+        &service.store.out_dir(&job.id),
+        &results,
+        &info,
+        p.world.as_ref(),
+    )?;
+    let probe = GlobalMap::new(o.cols, o.rows, o.cell_mm, o.origin_mm);
+    let mut per_variant = 0u64;
+    for s in &p.selected.stops {
+        for_each_disc_cell(&probe, s, r.model.radius_mm(), |_, _, _| per_variant += 1);
+    }
+    Ok(JobOutcome {
+        metrics: service.store.metrics(&job.id)?,
+        cell_updates: per_variant * o.variants.len() as u64,
+    })
 }
 
 /// The worker thread's loop: take a batch, map it, record each job's end, until the
