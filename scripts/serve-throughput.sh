@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Maps per second through `gridfuse serve` against `gridfuse fuse` (one process per map)
-# on the same runs and options. Usage: scripts/serve-throughput.sh [RUNS] [STOPS] [CELL_MM]
+# Maps per second through `gridfuse serve` against `gridfuse batch` (one process, one
+# manifest) and `gridfuse fuse` (one process per map) on the same runs and options. Usage: scripts/serve-throughput.sh [RUNS] [STOPS] [CELL_MM]
 # (defaults 20 runs of 1000 stops at 5 mm cells); BACKEND=gpu|cpu|auto (default auto);
 # GRIDFUSE=path/to/gridfuse (default target/release/gridfuse).
 set -euo pipefail
@@ -29,6 +29,16 @@ done
 t1=$(now)
 echo "gridfuse fuse, one process per map: $(rate "$runs" "$t0" "$t1")"
 
+{
+  for i in $(seq 1 "$runs"); do
+    echo "{\"id\": \"r$i\", \"log\": \"r$i.jsonl\", \"world\": \"builtin:four_boxes\", \"variants\": [{\"cell_mm\": $cell}]}"
+  done
+} >"$tmp/manifest.jsonl"
+t0=$(now)
+"$g" batch --manifest "$tmp/manifest.jsonl" --out "$tmp/batch" --backend "$backend" --quiet >/dev/null 2>&1
+t1=$(now)
+echo "gridfuse batch, one process: $(rate "$runs" "$t0" "$t1")"
+
 "$g" serve --listen 127.0.0.1:0 --data "$tmp/data" --backend "$backend" >"$tmp/serve.out" 2>"$tmp/serve.err" &
 pid=$!
 for _ in $(seq 1 200); do grep -q http:// "$tmp/serve.out" 2>/dev/null && break; sleep 0.05; done
@@ -46,7 +56,7 @@ done
 while :; do
   done_n=$(curl -sf "$url/v1/maps" | { grep -oE '"state":"(done|failed)"' || true; } | wc -l)
   [ "$done_n" -ge "$runs" ] && break
-  sleep 0.01
+  sleep 0.05
 done
 t1=$(now)
 echo "gridfuse serve, map requests over HTTP until all done: $(rate "$runs" "$t0" "$t1")"

@@ -153,6 +153,95 @@ fn upload_map_download_equals_fuse() {
     assert!(total >= 2.0, "{m}");
 }
 
+/// float32 values of a `.npy` file (the 128-byte header gridfuse writes, then data).
+fn npy_values(b: &[u8]) -> Vec<f32> {
+    let header = 10 + u16::from_le_bytes([b[8], b[9]]) as usize;
+    b[header..]
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect()
+}
+
+#[test]
+fn queued_jobs_of_one_run_fused_together_equal_fuse() {
+    let dir = tempfile::tempdir().unwrap();
+    let log_path = simulate(dir.path(), "run.jsonl", 120, 9);
+    let log = std::fs::read(&log_path).unwrap();
+    let s = Server::start(&dir.path().join("data"), &[]);
+    let a = agent();
+    let run = upload(&a, &s, &log);
+    // A slow job first, so that the next three wait and are taken as one batch (one
+    // map group: same run, model, grid and stops).
+    let (st, _) = request_map(&a, &s, &run, r#"{"fusion": "all", "cell_mm": 2}"#);
+    assert_eq!(st, 202);
+    let rules = ["bayes", "pim-odds", "pim-power"];
+    let ids: Vec<String> = rules
+        .iter()
+        .map(|r| {
+            let (st, v) = request_map(
+                &a,
+                &s,
+                &run,
+                &format!(r#"{{"fusion": "{r}", "cell_mm": 30}}"#),
+            );
+            assert_eq!(st, 202, "{v}");
+            v["id"].as_str().unwrap().to_string()
+        })
+        .collect();
+    for (rule, id) in rules.iter().zip(&ids) {
+        assert_eq!(
+            wait_map(&a, &s, id, Duration::from_secs(60))["state"],
+            "done"
+        );
+        let ref_dir = dir.path().join(format!("ref-{rule}"));
+        let (code, err) = gridfuse(&[
+            "fuse",
+            "--log",
+            log_path.to_str().unwrap(),
+            "--out",
+            ref_dir.to_str().unwrap(),
+            "--fusion",
+            rule,
+            "--cell-mm",
+            "30",
+            "--backend",
+            backend(),
+            "--quiet",
+        ]);
+        assert_eq!(code, 0, "{err}");
+        let (st, got) = get(&a, &s.at(&format!("/v1/maps/{id}/map.npy")));
+        assert_eq!(st, 200);
+        let want = std::fs::read(ref_dir.join("map.npy")).unwrap();
+        let (g, w) = (npy_values(&got), npy_values(&want));
+        assert_eq!(g.len(), w.len());
+        let worst = g
+            .iter()
+            .zip(&w)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0f32, f32::max);
+        // The GPU fuses a group's maps in one dispatch per stop: the same sums, within
+        // the GPU tolerances (the CPU is exact).
+        assert!(
+            worst <= 1e-5,
+            "{rule}: max |dp| {worst} against gridfuse fuse"
+        );
+        eprintln!("{rule}: max |dp| against gridfuse fuse = {worst:e}");
+    }
+    // Four jobs: the slow one alone, the three others as one map group.
+    let (_, m) = get(&a, &s.at("/metrics"));
+    let m = String::from_utf8(m).unwrap();
+    let value = |name: &str| -> u64 {
+        m.lines()
+            .find_map(|l| l.strip_prefix(name))
+            .unwrap_or_else(|| panic!("{name} in {m}"))
+            .trim()
+            .parse()
+            .unwrap()
+    };
+    assert_eq!(value("gridfuse_maps_total "), 4);
+    assert_eq!(value("gridfuse_map_groups_total "), 2, "{m}");
+}
+
 #[test]
 fn token_guards_writes_only() {
     let dir = tempfile::tempdir().unwrap();

@@ -16,6 +16,8 @@ pub struct Metrics {
     rejected_queue: AtomicU64,
     rejected_size: AtomicU64,
     requests: AtomicU64,
+    batches: AtomicU64,
+    groups: AtomicU64,
 }
 
 impl Default for Metrics {
@@ -29,6 +31,8 @@ impl Default for Metrics {
             rejected_queue: AtomicU64::new(0),
             rejected_size: AtomicU64::new(0),
             requests: AtomicU64::new(0),
+            batches: AtomicU64::new(0),
+            groups: AtomicU64::new(0),
         }
     }
 }
@@ -80,6 +84,12 @@ impl Metrics {
         } else {
             self.rejected_size.fetch_add(1, Ordering::Relaxed);
         }
+    }
+
+    /// The worker ran a batch whose jobs formed `groups` map groups.
+    pub fn add_batch(&self, groups: usize) {
+        self.batches.fetch_add(1, Ordering::Relaxed);
+        self.groups.fetch_add(groups as u64, Ordering::Relaxed);
     }
 
     /// A request arrived.
@@ -173,6 +183,18 @@ impl Metrics {
             "gauge",
             "Maps finished per second of worker busy time, since start.",
             &one(format!("{:.6}", self.maps_per_s())),
+        );
+        metric(
+            "gridfuse_worker_batches_total",
+            "counter",
+            "Batches of queued jobs the worker took since start.",
+            &one(self.batches.load(Ordering::Relaxed).to_string()),
+        );
+        metric(
+            "gridfuse_map_groups_total",
+            "counter",
+            "Map groups fused since start (jobs of one run, model, grid and stop selection share one).",
+            &one(self.groups.load(Ordering::Relaxed).to_string()),
         );
         metric(
             "gridfuse_cell_updates_total",

@@ -144,6 +144,8 @@ pub struct Worker {
     backend: Backend,
     cpu: Backend,
     models: HashMap<String, Arc<SensorModel>>,
+    /// Map groups of the last batch.
+    pub last_groups: usize,
 }
 
 impl Worker {
@@ -153,6 +155,7 @@ impl Worker {
             backend,
             cpu: Backend::Cpu,
             models: HashMap::new(),
+            last_groups: 0,
         }
     }
 
@@ -247,6 +250,7 @@ impl Worker {
             }
             group_of.push(gi);
         }
+        self.last_groups = groups.len();
         // One fusion call per (model, backend) over the groups.
         let mut failed: Vec<Option<String>> = vec![None; groups.len()];
         let mut done_keys: Vec<(String, bool)> = Vec::new();
@@ -383,6 +387,7 @@ pub fn work(mut worker: Worker, service: Arc<Service>) {
     while let Some(batch) = service.jobs.take_batch(service.config.batch) {
         let t0 = Instant::now();
         // A panic (a bug) fails the batch's jobs, not the service.
+        worker.last_groups = 0;
         let results = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
             worker.run_batch(&service, &batch)
         }))
@@ -398,6 +403,7 @@ pub fn work(mut worker: Worker, service: Arc<Service>) {
         });
         let secs = t0.elapsed().as_secs_f64();
         service.metrics.add_busy(secs);
+        service.metrics.add_batch(worker.last_groups);
         for (job, r) in batch.iter().zip(results) {
             match r {
                 Ok(outcome) => {
