@@ -40,6 +40,10 @@ pub struct Args {
     /// Most queued jobs the worker takes at once.
     #[arg(long, default_value_t = 16)]
     pub batch: usize,
+    /// How long the worker waits, once a job is queued, for more to fuse with it,
+    /// milliseconds.
+    #[arg(long, value_name = "MS", default_value_t = 5)]
+    pub batch_wait_ms: u64,
     /// Longest a request may take, seconds (408 beyond).
     #[arg(long, default_value_t = 60.0)]
     pub request_timeout: f64,
@@ -93,6 +97,7 @@ pub fn run(a: Args) -> Result<()> {
         queue: a.queue,
         max_cells: a.max_cells,
         batch: a.batch,
+        batch_linger: Duration::from_millis(a.batch_wait_ms.min(10_000)),
         request_timeout: Duration::from_secs_f64(a.request_timeout),
         token,
         verbose: a.verbose,

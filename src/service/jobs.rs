@@ -170,9 +170,10 @@ impl Jobs {
         Ok(Submitted::Queued)
     }
 
-    /// Blocks until jobs are queued, then marks up to `max` of them running and returns
-    /// them; `None` once stopping.
-    pub fn take_batch(&self, max: usize) -> Option<Vec<MapRecord>> {
+    /// Blocks until jobs are queued, waits up to `linger` for the batch to fill (jobs
+    /// that arrive together are fused together), then marks up to `max` of them
+    /// running and returns them; `None` once stopping.
+    pub fn take_batch(&self, max: usize, linger: std::time::Duration) -> Option<Vec<MapRecord>> {
         let mut t = self.lock();
         loop {
             if t.stopping {
@@ -182,6 +183,18 @@ impl Jobs {
                 break;
             }
             t = self.wake.wait(t).unwrap_or_else(|p| p.into_inner());
+        }
+        let deadline = std::time::Instant::now() + linger;
+        while t.queue.len() < max && !t.stopping {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            t = self
+                .wake
+                .wait_timeout(t, left)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
         }
         let mut batch = Vec::new();
         while batch.len() < max.max(1) {

@@ -42,6 +42,8 @@ pub struct ServeConfig {
     pub max_cells: u64,
     /// Most jobs the worker takes at once.
     pub batch: usize,
+    /// How long the worker waits for a batch to fill once a job is queued.
+    pub batch_linger: Duration,
     /// Longest a request may take (`408` beyond).
     pub request_timeout: Duration,
     /// The bearer token writes need, when set.

@@ -384,7 +384,10 @@ fn finish_job(
 /// service stops (a batch under way is finished first; queued jobs stay queued in the
 /// data folder and run after a restart).
 pub fn work(mut worker: Worker, service: Arc<Service>) {
-    while let Some(batch) = service.jobs.take_batch(service.config.batch) {
+    while let Some(batch) = service
+        .jobs
+        .take_batch(service.config.batch, service.config.batch_linger)
+    {
         let t0 = Instant::now();
         // A panic (a bug) fails the batch's jobs, not the service.
         worker.last_groups = 0;
