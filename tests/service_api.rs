@@ -167,13 +167,14 @@ fn queued_jobs_of_one_run_fused_together_equal_fuse() {
     let dir = tempfile::tempdir().unwrap();
     let log_path = simulate(dir.path(), "run.jsonl", 120, 9);
     let log = std::fs::read(&log_path).unwrap();
-    let s = Server::start(&dir.path().join("data"), &[]);
+    // The worker waits (up to 3 s) for a batch of three: the three requests below are
+    // fused together, as one map group (same run, model, grid and stops).
+    let s = Server::start(
+        &dir.path().join("data"),
+        &["--batch", "3", "--batch-wait-ms", "3000"],
+    );
     let a = agent();
     let run = upload(&a, &s, &log);
-    // A slow job first, so that the next three wait and are taken as one batch (one
-    // map group: same run, model, grid and stops).
-    let (st, _) = request_map(&a, &s, &run, r#"{"fusion": "all", "cell_mm": 2}"#);
-    assert_eq!(st, 202);
     let rules = ["bayes", "pim-odds", "pim-power"];
     let ids: Vec<String> = rules
         .iter()
@@ -227,7 +228,7 @@ fn queued_jobs_of_one_run_fused_together_equal_fuse() {
         );
         eprintln!("{rule}: max |dp| against gridfuse fuse = {worst:e}");
     }
-    // Four jobs: the slow one alone, the three others as one map group.
+    // Three jobs, one batch, one map group.
     let (_, m) = get(&a, &s.at("/metrics"));
     let m = String::from_utf8(m).unwrap();
     let value = |name: &str| -> u64 {
@@ -238,8 +239,9 @@ fn queued_jobs_of_one_run_fused_together_equal_fuse() {
             .parse()
             .unwrap()
     };
-    assert_eq!(value("gridfuse_maps_total "), 4);
-    assert_eq!(value("gridfuse_map_groups_total "), 2, "{m}");
+    assert_eq!(value("gridfuse_maps_total "), 3);
+    assert_eq!(value("gridfuse_worker_batches_total "), 1, "{m}");
+    assert_eq!(value("gridfuse_map_groups_total "), 1, "{m}");
 }
 
 #[test]
