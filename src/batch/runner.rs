@@ -744,7 +744,14 @@ fn facts(
         },
     );
     put("rule", r.rule.name().into());
-    put("pim_k", json_f32(r.rule.k()));
+    // pim-power's exponent; the other rules have none (empty in the CSV).
+    put(
+        "pim_k",
+        match r.rule {
+            crate::fusion::FusionRule::PimPower { k } => json_f32(k),
+            _ => Value::Null,
+        },
+    );
     put(
         "prior",
         match r.prior {
