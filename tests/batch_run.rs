@@ -416,3 +416,73 @@ fn a_killed_batch_resumes_to_the_outputs_of_an_uninterrupted_run() {
         .collect();
     assert_eq!(untimed(&a), untimed(&b));
 }
+
+/// A log job maps as `gridfuse fuse` maps the same log: without a world the map follows
+/// the run, at the variant's cell size and with its rule; the CPU backend equals the
+/// reference bit for bit, so the `.npy` files are identical.
+#[test]
+fn a_log_job_maps_as_fuse_does() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let o = gridfuse_in(
+        d,
+        &[
+            "simulate",
+            "--stops",
+            "30",
+            "--seed",
+            "7",
+            "--nominal-odometry",
+            "--out",
+            "run.jsonl",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    std::fs::write(
+        d.join("m.jsonl"),
+        "{\"id\": \"r\", \"log\": \"run.jsonl\", \"variants\": [{\"fusion\": \"pim-tan\", \"cell_mm\": 3, \"label\": \"t\"}]}\n",
+    )
+    .unwrap();
+    let o = gridfuse_in(
+        d,
+        &[
+            "batch",
+            "--manifest",
+            "m.jsonl",
+            "--out",
+            "out",
+            "--backend",
+            "cpu",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let o = gridfuse_in(
+        d,
+        &[
+            "fuse",
+            "--log",
+            "run.jsonl",
+            "--no-world",
+            "--fusion",
+            "pim-tan",
+            "--cell-mm",
+            "3",
+            "--backend",
+            "cpu-ref",
+            "--out",
+            "f",
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let a = std::fs::read(d.join("out/r/t/map.npy")).unwrap();
+    let b = std::fs::read(d.join("f/map.npy")).unwrap();
+    assert!(a.len() > 1000);
+    assert!(a == b, "batch and fuse made different maps");
+    assert_eq!(
+        std::fs::read(d.join("out/r/t/map.yaml")).unwrap(),
+        std::fs::read(d.join("f/map.yaml")).unwrap()
+    );
+}
