@@ -96,6 +96,34 @@ impl ShapeKind {
         }
     }
 
+    /// The point of the shape's surface nearest to `p` (mm), for `p` outside; for `p`
+    /// inside a box, `p` itself.
+    pub fn nearest_point(&self, p: [f64; 2]) -> [f64; 2] {
+        match *self {
+            ShapeKind::Box {
+                center,
+                half,
+                angle,
+            } => {
+                let (s, c) = rotation(angle);
+                let q = to_box_frame(p, center, s, c);
+                let qx = q[0].clamp(-half[0], half[0]);
+                let qy = q[1].clamp(-half[1], half[1]);
+                [center[0] + c * qx - s * qy, center[1] + s * qx + c * qy]
+            }
+            ShapeKind::Circle { center, radius } => {
+                let dx = p[0] - center[0];
+                let dy = p[1] - center[1];
+                let d = dx.hypot(dy);
+                if d == 0.0 {
+                    [center[0] + radius, center[1]]
+                } else {
+                    [center[0] + dx * radius / d, center[1] + dy * radius / d]
+                }
+            }
+        }
+    }
+
     /// Signed distance from a point to the surface, mm (negative inside).
     pub fn signed_distance(&self, p: [f64; 2]) -> f64 {
         match *self {

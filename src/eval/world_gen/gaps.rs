@@ -126,32 +126,9 @@ pub fn closest_points(a: &ShapeKind, b: &ShapeKind) -> (f64, [f64; 2], [f64; 2])
     }
 }
 
-/// The point of a shape nearest to `p` (for `p` outside; `p` itself inside a box).
+/// The point of a shape nearest to `p` ([`ShapeKind::nearest_point`]).
 pub(crate) fn nearest_point(kind: &ShapeKind, p: [f64; 2]) -> [f64; 2] {
-    match *kind {
-        ShapeKind::Box {
-            center,
-            half,
-            angle,
-        } => {
-            let (s, c) = rotation(angle);
-            let rx = p[0] - center[0];
-            let ry = p[1] - center[1];
-            let qx = (c * rx + s * ry).clamp(-half[0], half[0]);
-            let qy = (-s * rx + c * ry).clamp(-half[1], half[1]);
-            [center[0] + c * qx - s * qy, center[1] + s * qx + c * qy]
-        }
-        ShapeKind::Circle { center, radius } => {
-            let dx = p[0] - center[0];
-            let dy = p[1] - center[1];
-            let d = dx.hypot(dy);
-            if d == 0.0 {
-                [center[0] + radius, center[1]]
-            } else {
-                [center[0] + dx * radius / d, center[1] + dy * radius / d]
-            }
-        }
-    }
+    kind.nearest_point(p)
 }
 
 /// The four corners of a box, counter-clockwise (a circle gives its centre four times).
