@@ -264,6 +264,33 @@ fn token_guards_writes_only() {
             .send_bytes(&log),
     );
     assert_eq!(st, 401);
+    // A form content type does not pass for the page's form on an upload.
+    let (st, v) = post(
+        &a,
+        &s.at("/v1/runs"),
+        "application/x-www-form-urlencoded",
+        &log,
+    );
+    assert_eq!(st, 401, "{v}");
+    // A body declared too large is refused for its size before the token is looked at.
+    {
+        use std::io::{Read, Write};
+        let mut c = std::net::TcpStream::connect(s.url.strip_prefix("http://").unwrap()).unwrap();
+        c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+        c.write_all(b"POST /v1/runs HTTP/1.1\r\nHost: x\r\nContent-Length: 1073741824\r\n\r\n")
+            .unwrap();
+        let mut head = [0u8; 12];
+        c.read_exact(&mut head).unwrap();
+        assert_eq!(&head, b"HTTP/1.1 413", "declared 1 GiB without a token");
+    }
+    // A browser posting from another site is refused, token or not.
+    let (st, _, _) = call(
+        a.post(&s.at("/v1/runs"))
+            .set("Authorization", "Bearer s3cret-token")
+            .set("Sec-Fetch-Site", "cross-site")
+            .send_bytes(&log),
+    );
+    assert_eq!(st, 403);
     let (st, b, _) = call(
         a.post(&s.at("/v1/runs"))
             .set("Authorization", "Bearer s3cret-token")

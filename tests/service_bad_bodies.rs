@@ -173,18 +173,21 @@ fn bad_bodies_get_clear_4xx() {
 
     // Ids and routes.
     expect(
-        request_map(&a, &s, "0123456789abcdef", "{}"),
+        request_map(&a, &s, "0123456789abcdef0123456789abcdef", "{}"),
         404,
-        "no run \"0123456789abcdef\"",
+        "no run \"0123456789abcdef0123456789abcdef\"",
     );
     expect(
         request_map(&a, &s, "..%2F..%2Fetc", "{}"),
         400,
-        "expected 16 hexadecimal digits",
+        "expected 32 hexadecimal digits",
     );
-    let (st, b) = get(&a, &s.at("/v1/maps/0123456789abcdef"));
+    let (st, b) = get(&a, &s.at("/v1/maps/0123456789abcdef0123456789abcdef"));
     assert_eq!(st, 404, "{}", String::from_utf8_lossy(&b));
-    let (st, _) = get(&a, &s.at("/v1/maps/0123456789abcdef/secret.txt"));
+    let (st, _) = get(
+        &a,
+        &s.at("/v1/maps/0123456789abcdef0123456789abcdef/secret.txt"),
+    );
     assert_eq!(st, 404);
     let (st, _) = get(&a, &s.at("/v2/nothing"));
     assert_eq!(st, 404);

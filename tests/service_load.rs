@@ -111,6 +111,10 @@ fn two_hundred_requests_sixteen_at_once() {
     }
     assert_eq!(large, 20);
     assert!(!accepted.is_empty());
+    assert!(
+        full > 0,
+        "the queue of 32 never filled: the 429 path did not run"
+    );
     eprintln!(
         "{} accepted, {full} got 429, {large} got 413 in {:.2} s",
         accepted.len(),

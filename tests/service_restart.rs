@@ -64,9 +64,9 @@ fn kill9_during_a_job_then_restart() {
             .map(|id| data.join("maps").join(id).join("out").exists().to_string())
             .collect()
     };
-    assert!(
-        states.iter().any(|d| d == "false"),
-        "every job had finished before the kill"
+    assert_eq!(
+        states[0], "false",
+        "the job seen running had finished before the kill"
     );
 
     let s = Server::start(&data, &["--batch", "1"]);

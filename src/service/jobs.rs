@@ -215,17 +215,6 @@ impl Jobs {
         }
     }
 
-    /// Puts running jobs back at the queue's head (a shutdown midway).
-    pub fn requeue(&self, ids: &[String]) {
-        let mut t = self.lock();
-        for id in ids.iter().rev() {
-            if let Some(r) = t.maps.get_mut(id) {
-                r.state = JobState::Queued;
-                t.queue.push_front(id.clone());
-            }
-        }
-    }
-
     /// Tells the worker to stop after its batch.
     pub fn stop(&self) {
         self.lock().stopping = true;

@@ -69,7 +69,13 @@ pub struct Service {
     pub backend: String,
     /// The adapter, or `none`.
     pub adapter: String,
+    /// Uploads read at once ([`UPLOADS_AT_ONCE`]): each holds its body, a copy in the
+    /// cache and the parsed log, so they are bounded together.
+    pub uploads: tokio::sync::Semaphore,
 }
+
+/// Uploads (`POST /v1/runs`) whose bodies are read and parsed at once; the others wait.
+pub const UPLOADS_AT_ONCE: usize = 2;
 
 impl Service {
     /// Opens the data folder and loads its runs and maps: finished ones are served,
@@ -98,6 +104,7 @@ impl Service {
             _ => ("cpu".to_string(), "none".to_string()),
         };
         Ok(Service {
+            uploads: tokio::sync::Semaphore::new(UPLOADS_AT_ONCE),
             config,
             store,
             jobs,
@@ -115,7 +122,10 @@ impl Service {
         }
         let bytes = self.store.run_bytes(id)?;
         let log = worker::parse_run(&bytes, crate::limits::MemoryBudget::default())?;
-        let r = std::sync::Arc::new(run_cache::CachedRun { bytes, log });
+        let r = std::sync::Arc::new(run_cache::CachedRun {
+            bytes: bytes.into(),
+            log,
+        });
         self.runs.put(id, r.clone());
         Ok(r)
     }

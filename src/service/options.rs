@@ -199,7 +199,11 @@ pub fn normalise(a: &MapArgs) -> Value {
         "repeat_counts": f(a.repeat_counts),
         "poses": a.poses,
         "ism": a.ism.as_str(),
-        "model": a.model.as_ref().map(|p| p.display().to_string()),
+        // No model is the default one: the same map, the same id.
+        "model": a.model.as_ref().map_or_else(
+            || format!("builtin:{}", BUILTIN_MODELS[0].0),
+            |p| p.display().to_string()
+        ),
         "cell_mm": f(a.cell_mm),
         "size": a.size,
         "origin_mm": a.origin_mm,

@@ -110,19 +110,18 @@ fn unauthorised() -> Response {
     r
 }
 
-/// Every request: counted, writes checked for the token and the declared body size
-/// before the body is read, and a time limit.
+/// Bytes of a refused write's body read before answering, so that a client that sends
+/// a small body reads the answer instead of a broken connection; a larger one is not
+/// read (the connection is closed).
+const DRAIN_BYTES: usize = 64 << 10;
+
+/// Every request: counted; writes checked for the declared body size, a cross-site
+/// origin and the token before the body is read; uploads bounded in number; a time
+/// limit.
 async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
     s.metrics.add_request();
+    let mut _upload_permit = None;
     if req.method() == Method::POST {
-        // Page forms carry the token in a field, checked by the handler.
-        if s.config.token.is_some() && !is_form(req.headers()) && !bearer_ok(&s, req.headers()) {
-            // Read (up to the limit) what the client sends, so that it gets to read
-            // the answer instead of a broken connection.
-            let limit = usize::try_from(s.config.max_upload).unwrap_or(usize::MAX);
-            let _ = axum::body::to_bytes(req.into_body(), limit).await;
-            return unauthorised();
-        }
         let declared = req
             .headers()
             .get(header::CONTENT_LENGTH)
@@ -130,10 +129,35 @@ async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
             .and_then(|v| v.parse::<u64>().ok());
         if declared.is_some_and(|n| n > s.config.max_upload) {
             // The body is not read: the connection cannot carry another request.
-            let mut r = too_large(&s).into_response();
-            r.headers_mut()
-                .insert(header::CONNECTION, HeaderValue::from_static("close"));
-            return r;
+            return closing(too_large(&s).into_response());
+        }
+        // A page of another site posting through the operator's browser.
+        let cross_site = req
+            .headers()
+            .get("sec-fetch-site")
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|v| v.eq_ignore_ascii_case("cross-site"));
+        if cross_site {
+            return refuse(
+                req,
+                ApiError(
+                    StatusCode::FORBIDDEN,
+                    "a cross-site request (Sec-Fetch-Site: cross-site): writes come from this server's page or from clients".into(),
+                )
+                .into_response(),
+            )
+            .await;
+        }
+        // Only the page's map form carries the token in a field (checked by its
+        // handler); every other write needs the header.
+        let form_route = req.uri().path().starts_with("/v1/runs/")
+            && req.uri().path().ends_with("/maps")
+            && is_form(req.headers());
+        if s.config.token.is_some() && !form_route && !bearer_ok(&s, req.headers()) {
+            return refuse(req, unauthorised()).await;
+        }
+        if req.uri().path() == "/v1/runs" {
+            _upload_permit = s.uploads.acquire().await.ok();
         }
     }
     match tokio::time::timeout(s.config.request_timeout, next.run(req)).await {
@@ -152,6 +176,22 @@ async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
             ),
         )
         .into_response(),
+    }
+}
+
+/// `r` with `Connection: close`.
+fn closing(mut r: Response) -> Response {
+    r.headers_mut()
+        .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    r
+}
+
+/// Answers a refused write with `r`, after reading at most [`DRAIN_BYTES`] of its body
+/// (and closing the connection when there is more).
+async fn refuse(req: Request, r: Response) -> Response {
+    match axum::body::to_bytes(req.into_body(), DRAIN_BYTES).await {
+        Ok(_) => r,
+        Err(_) => closing(r),
     }
 }
 
@@ -197,16 +237,17 @@ pub fn gauges(s: &Service) -> Gauges {
     }
 }
 
-async fn prometheus(State(s): Shared) -> Response {
-    let text = s.metrics.render(&gauges(&s));
-    (
+async fn prometheus(State(s): Shared) -> Result<Response, ApiError> {
+    // The gauges count the stored runs: disk work, off the async threads.
+    let text = blocking(move || Ok(s.metrics.render(&gauges(&s)))).await?;
+    Ok((
         [(
             header::CONTENT_TYPE,
             "text/plain; version=0.0.4; charset=utf-8",
         )],
         text,
     )
-        .into_response()
+        .into_response())
 }
 
 async fn page(State(s): Shared) -> Result<Html<String>, ApiError> {
@@ -231,13 +272,7 @@ async fn upload(State(s): Shared, b: Result<Bytes, BytesRejection>) -> Result<Re
             });
             s.store.put_run(&id, &b, &summary).map_err(internal)?;
         }
-        s.runs.put(
-            &id,
-            Arc::new(CachedRun {
-                bytes: b.to_vec(),
-                log,
-            }),
-        );
+        s.runs.put(&id, Arc::new(CachedRun { bytes: b, log }));
         let status = if existed {
             StatusCode::OK
         } else {
@@ -263,7 +298,7 @@ fn check_id(what: &str, id: &str) -> Result<(), ApiError> {
         Ok(())
     } else {
         Err(bad(format!(
-            "{what} id {id:?}: expected 16 hexadecimal digits (as POST returned)"
+            "{what} id {id:?}: expected 32 hexadecimal digits (as POST returned)"
         )))
     }
 }
@@ -431,17 +466,22 @@ async fn request_map(
         state: JobState::Queued,
     };
     let request = json!({ "run": run, "options": req.normalised, "created": created });
-    let store = s.store.clone();
+    // The request file is written (and flushed) before the job is queued: disk work,
+    // off the async threads.
+    let s2 = s.clone();
     let id2 = id.clone();
-    let submitted = s
-        .jobs
-        .submit(rec, |retry| {
-            if retry {
-                store.clear_error(&id2);
-            }
-            store.put_request(&id2, &request)
-        })
-        .map_err(internal)?;
+    let submitted = blocking(move || {
+        let store = s2.store.clone();
+        s2.jobs
+            .submit(rec, |retry| {
+                if retry {
+                    store.clear_error(&id2);
+                }
+                store.put_request(&id2, &request)
+            })
+            .map_err(internal)
+    })
+    .await?;
     match submitted {
         Submitted::Queued => Ok(map_response(&id, &JobState::Queued, form)),
         Submitted::Existing(st) => Ok(map_response(&id, &st, form)),

@@ -10,7 +10,7 @@ use crate::runlog::RunLog;
 #[derive(Debug)]
 pub struct CachedRun {
     /// The log as uploaded.
-    pub bytes: Vec<u8>,
+    pub bytes: axum::body::Bytes,
     /// The parsed log.
     pub log: RunLog,
 }
@@ -22,7 +22,8 @@ struct Inner {
     bytes: u64,
 }
 
-/// The most recently stored or used runs, up to a byte budget (the log's bytes
+/// Runs in the order they were stored or loaded, the oldest leaving first, up to a
+/// byte budget (the log's bytes
 /// counted twice: once as text, once parsed).
 #[derive(Debug)]
 pub struct RunCache {

@@ -21,22 +21,28 @@ use serde_json::{json, Value};
 use crate::output::write_bytes;
 use crate::{Error, Result};
 
-/// A content id: 16 lowercase hex digits of the 64-bit FNV-1a hash of `parts`
-/// (each followed by a 0 byte), so the same upload or request gets the same id.
+/// Hex digits of an id.
+pub const ID_DIGITS: usize = 32;
+
+/// A content id: the first 128 bits of the SHA-256 of `parts` (each preceded by its
+/// length), 32 lowercase hex digits, so the same upload or request gets the same id
+/// and a client cannot make two contents share one.
 pub fn content_id(parts: &[&[u8]]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
     for p in parts {
-        for &b in p.iter().chain(std::iter::once(&0u8)) {
-            h ^= b as u64;
-            h = h.wrapping_mul(0x0100_0000_01b3);
-        }
+        h.update((p.len() as u64).to_le_bytes());
+        h.update(p);
     }
-    format!("{h:016x}")
+    h.finalize()[..ID_DIGITS / 2]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Whether `s` has the shape of an id (so that it can name a file).
 pub fn is_id(s: &str) -> bool {
-    s.len() == 16
+    s.len() == ID_DIGITS
         && s.bytes()
             .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(&b))
 }
@@ -131,7 +137,15 @@ impl Store {
             if !is_id(id) {
                 continue;
             }
-            let mut v = read_json(&p)?;
+            // A file this server did not write whole (its writes are atomic) is
+            // left out with a warning rather than hiding every other run.
+            let mut v = match read_json(&p) {
+                Ok(v) => v,
+                Err(e) => {
+                    eprintln!("gridfuse: warning: skipping run {id}: {e}");
+                    continue;
+                }
+            };
             v["id"] = json!(id);
             out.push(v);
         }
@@ -190,14 +204,25 @@ impl Store {
             if !is_id(&id) || !req.is_file() {
                 continue;
             }
-            let request = read_json(&req)?;
-            let outcome = if self.out_dir(&id).join("metrics.json").is_file() {
-                Some(Ok(self.metrics(&id)?))
-            } else if p.join("error.json").is_file() {
-                let e = read_json(&p.join("error.json"))?;
-                Some(Err(e["error"].as_str().unwrap_or("failed").to_string()))
-            } else {
-                None
+            let read = || -> Result<(Value, Option<std::result::Result<Value, String>>)> {
+                let request = read_json(&req)?;
+                let outcome = if self.out_dir(&id).join("metrics.json").is_file() {
+                    Some(Ok(self.metrics(&id)?))
+                } else if p.join("error.json").is_file() {
+                    let e = read_json(&p.join("error.json"))?;
+                    Some(Err(e["error"].as_str().unwrap_or("failed").to_string()))
+                } else {
+                    None
+                };
+                Ok((request, outcome))
+            };
+            // As for runs: one unreadable map does not stop the server.
+            let (request, outcome) = match read() {
+                Ok(r) => r,
+                Err(e) => {
+                    eprintln!("gridfuse: warning: skipping map {id}: {e}");
+                    continue;
+                }
             };
             out.push(StoredMap {
                 id,

@@ -15,7 +15,7 @@ use crate::cli::map_args::{check_fusable, MapArgs};
 use crate::fusion::cpu_mapper::for_each_disc_cell;
 use crate::fusion::{FuseGroup, FusionParams, GlobalMap};
 use crate::ism::SensorModel;
-use crate::limits::MemoryBudget;
+use crate::limits::{self, MemoryBudget};
 use crate::pipeline::map_job::{select_stops, write_outputs, RunInfo, SelectedStops};
 use crate::pipeline::{Backend, MapGrid, MapJob, MapOptions, StopsOutside};
 use crate::runlog::RunLog;
@@ -72,6 +72,7 @@ pub fn plan(log: &RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -
             options.cols, options.rows
         )));
     }
+    args.check_memory(&options, world.is_some(), 0)?;
     let selected = select_stops(log, &options.stop_policy(), path)?;
     check_fusable(log, &selected, path)?;
     let grid = MapGrid {
@@ -221,6 +222,40 @@ impl Worker {
                 Err(e) => out[i] = Some(Err(e)),
             }
         }
+        // Fused in chunks whose maps, truth rasters and outputs fit one job's memory
+        // budget together (each job alone was checked against it when requested).
+        self.last_groups = 0;
+        let mut chunk: Vec<Ready> = Vec::new();
+        let mut bytes = 0u64;
+        for r in ready {
+            let o = &r.plan.options;
+            let b = limits::map_job_bytes(o.cols, o.rows, o.variants.len(), r.plan.world.is_some());
+            if !chunk.is_empty() && bytes.saturating_add(b) > limits::DEFAULT_MAX_MEMORY {
+                self.fuse_ready(service, jobs, std::mem::take(&mut chunk), &mut out);
+                bytes = 0;
+            }
+            bytes = bytes.saturating_add(b);
+            chunk.push(r);
+        }
+        if !chunk.is_empty() {
+            self.fuse_ready(service, jobs, chunk, &mut out);
+        }
+        out.into_iter()
+            .map(|r| {
+                r.unwrap_or_else(|| Err(Error::Usage("internal error: a job was not run".into())))
+            })
+            .collect()
+    }
+
+    /// Fuses prepared jobs (see [`Worker::run_batch`]) and writes their outputs,
+    /// recording each job's result in `out` (by job index).
+    fn fuse_ready(
+        &mut self,
+        service: &Service,
+        jobs: &[MapRecord],
+        ready: Vec<Ready>,
+        out: &mut [Option<Result<JobOutcome>>],
+    ) {
         let mut groups: Vec<Group> = Vec::new();
         let mut group_of: Vec<usize> = Vec::new();
         for (ri, r) in ready.iter().enumerate() {
@@ -250,7 +285,7 @@ impl Worker {
             }
             group_of.push(gi);
         }
-        self.last_groups = groups.len();
+        self.last_groups += groups.len();
         // One fusion call per (model, backend) over the groups.
         let mut failed: Vec<Option<String>> = vec![None; groups.len()];
         let mut done_keys: Vec<(String, bool)> = Vec::new();
@@ -325,11 +360,6 @@ impl Worker {
         for (i, r) in written {
             out[i] = Some(r);
         }
-        out.into_iter()
-            .map(|r| {
-                r.unwrap_or_else(|| Err(Error::Usage("internal error: a job was not run".into())))
-            })
-            .collect()
     }
 
     /// Where maps are made, for `/metrics` and the page.
