@@ -569,8 +569,18 @@ async fn send_file(
         path = path.join(v);
     }
     let path = path.join(file);
-    match tokio::fs::read(&path).await {
-        Ok(bytes) => Ok(([(header::CONTENT_TYPE, *mime)], bytes).into_response()),
+    // Streamed from the file (a map.npy can be tens of MB): never held whole.
+    match tokio::fs::File::open(&path).await {
+        Ok(f) => {
+            let len = f.metadata().await.map(|m| m.len()).ok();
+            let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(f));
+            let mut r = ([(header::CONTENT_TYPE, *mime)], body).into_response();
+            if let Some(n) = len {
+                r.headers_mut()
+                    .insert(header::CONTENT_LENGTH, HeaderValue::from(n));
+            }
+            Ok(r)
+        }
         Err(_) => Err(ApiError(
             StatusCode::NOT_FOUND,
             match variant {
