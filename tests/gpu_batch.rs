@@ -323,3 +323,85 @@ fn four_boxes_fusion_all_in_a_batch_equals_the_cpu() {
         }
     }
 }
+
+/// `gridfuse batch` on the GPU with a memory bound that one variant's map exceeds:
+/// with `--backend auto` that variant is made on the CPU and every job succeeds; with
+/// `--backend gpu` only that variant fails, not the jobs fused beside it.
+#[test]
+fn a_map_too_large_for_the_gpu_fails_or_falls_back_alone() {
+    if gpu_support::gpu().is_none() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    // --max-gpu-mb 1: maps may take 0.5 MiB, so 200x200 (156 KiB) fits and 500x500
+    // (977 KiB) does not.
+    let job = |id: &str, seed: u64| {
+        format!(
+            "{{\"id\": \"{id}\", \"world\": \"builtin:four_boxes\", \"seed\": {seed}, \"stops\": 30, \
+             \"nominal_odometry\": true, \"variants\": [{{\"cell_mm\": 4, \"label\": \"small\"}}, \
+             {{\"cell_mm\": 1.6, \"label\": \"big\"}}]}}\n"
+        )
+    };
+    std::fs::write(d.join("m.jsonl"), job("a", 1) + &job("b", 2)).unwrap();
+    let run = |backend: &str, out: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_gridfuse"))
+            .current_dir(d)
+            .env("NODEVICE_SELECT", "1")
+            .args([
+                "batch",
+                "--manifest",
+                "m.jsonl",
+                "--out",
+                out,
+                "--backend",
+                backend,
+                "--max-gpu-mb",
+                "1",
+                "--quiet",
+            ])
+            .output()
+            .unwrap()
+    };
+    let o = run("auto", "auto");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let rows = |path: &str| -> Vec<serde_json::Value> {
+        std::fs::read_to_string(d.join(path))
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str(l).unwrap())
+            .collect()
+    };
+    let auto = rows("auto/summary.jsonl");
+    assert_eq!(auto.len(), 4);
+    for j in &auto {
+        assert_eq!(j["status"], "ok", "{j}");
+        let on_cpu = j["backend"].as_str().unwrap().starts_with("cpu");
+        assert_eq!(on_cpu, j["variant"] == "big", "{j}");
+    }
+    let o = run("gpu", "gpu");
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let gpu = rows("gpu/summary.jsonl");
+    assert_eq!(gpu.len(), 4);
+    for j in &gpu {
+        let want = if j["variant"] == "big" {
+            "failed"
+        } else {
+            "ok"
+        };
+        assert_eq!(j["status"], want, "{j}");
+        if want == "failed" {
+            assert!(j["error"].as_str().unwrap().contains("--max-gpu-mb"), "{j}");
+        }
+    }
+    // The small maps are the same either way.
+    assert_eq!(
+        std::fs::read(d.join("auto/a/small/map.npy")).unwrap(),
+        std::fs::read(d.join("gpu/a/small/map.npy")).unwrap()
+    );
+}

@@ -3,7 +3,11 @@
 # shard from it, with N from --shard-count (keep it equal to `completions`).
 #
 #   kubectl apply -f deploy/kubernetes/gridfuse-batch-job.yaml
-#   kubectl wait --for=condition=complete --timeout=24h job/gridfuse-batch
+#   # Wait until the Job ends, Complete or Failed (an index whose batch had failed
+#   # jobs exits 2 and fails the Job; its shard still finished and can be merged):
+#   until kubectl get job gridfuse-batch \
+#       -o jsonpath='{.status.conditions[?(@.status=="True")].type}' \
+#       | grep -qE 'Complete|Failed'; do sleep 30; done
 #   kubectl run gridfuse-merge --rm -i --restart=Never --image=<same image> \
 #     --overrides='<mount the same volume>' -- gridfuse batch-merge /data/out
 #

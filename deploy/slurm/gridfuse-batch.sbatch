@@ -13,7 +13,8 @@
 # (afterany: a task whose batch had failed jobs exits with status 2, see below.)
 # Resubmitting the same array redoes only what is missing: finished jobs are
 # skipped, so a task that was preempted or hit its time limit resumes where it
-# stopped.
+# stopped. Resubmit the whole array (--array=0-7), not a part of it: the shard
+# count is the array's size. batch-merge refuses shards that did not finish.
 #
 #SBATCH --job-name=gridfuse-batch
 #SBATCH --array=0-7

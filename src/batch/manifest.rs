@@ -321,6 +321,12 @@ fn parse_job(
         let field = |k: &str| format!("variants[{i}].{k}");
         let label = match vo.get("label") {
             None => i.to_string(),
+            Some(Value::String(s)) if s == crate::batch::runner::JOB_RECORD => {
+                return Err(err(
+                    &field("label"),
+                    format!("{s:?} is the job's record file: choose another label"),
+                ))
+            }
             Some(Value::String(s)) if is_folder_name(s) => s.clone(),
             Some(v) => {
                 return Err(err(
@@ -585,6 +591,11 @@ mod tests {
                 "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{}, {\"label\": \"0\"}]}",
                 "variants[1].label",
                 "both write",
+            ),
+            (
+                "{\"id\": \"a\", \"log\": \"x\", \"variants\": [{\"label\": \"job.json\"}]}",
+                "variants[0].label",
+                "record file",
             ),
             (
                 "{\"id\": \"a\", \"world\": \"w\", \"stops\": \"many\"}",

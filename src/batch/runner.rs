@@ -59,6 +59,9 @@ pub struct BatchConfig {
     /// Jobs loaded, fused and written together (their maps are in memory at once;
     /// on the GPU they share dispatches). Default [`DEFAULT_JOBS_AT_ONCE`].
     pub jobs_at_once: usize,
+    /// A map the GPU cannot hold (beyond `--max-gpu-mb` or the adapter's limits) is
+    /// made on the CPU (`--backend auto`); otherwise that variant fails alone.
+    pub cpu_fallback: bool,
 }
 
 /// Where a batch stands, after each chunk.
@@ -126,6 +129,9 @@ struct ReadyJob<'a> {
     spec: &'a JobSpec,
     log: RunLog,
     log_file: Option<PathBuf>,
+    /// The bytes the log was read from (copied into each variant's folder: what was
+    /// mapped, even if the file changes during the batch).
+    log_bytes: Option<Vec<u8>>,
     world: Option<World>,
     variants: Vec<std::result::Result<ReadyVariant, String>>,
     prepare_s: f64,
@@ -147,6 +153,8 @@ struct Finish {
     variant: usize,
     maps: Vec<GlobalMap>,
     fuse_s_per_map: f64,
+    /// Fused on the CPU because the GPU could not hold its maps.
+    on_cpu: bool,
 }
 
 /// Runs batches of jobs on one backend. Build once; [`BatchRunner::run`] may be
@@ -335,20 +343,22 @@ impl BatchRunner {
     /// Loads or simulates one job and selects each variant's stops.
     fn prepare<'a>(&self, spec: &'a JobSpec) -> std::result::Result<ReadyJob<'a>, String> {
         let t0 = Instant::now();
-        let (log, log_file, world) = match &spec.source {
+        let (log, log_file, log_bytes, world) = match &spec.source {
             JobSource::Log { log, world } => {
-                let l = RunLog::load(log).map_err(|e| e.to_string())?;
+                let (l, bytes) =
+                    RunLog::load_with_bytes(log, crate::limits::MemoryBudget::default())
+                        .map_err(|e| e.to_string())?;
                 let w = match world {
                     Some(p) => Some(World::load_or_builtin(Some(p)).map_err(|e| e.to_string())?),
                     None => None,
                 };
-                (l, Some(log.clone()), w)
+                (l, Some(log.clone()), Some(bytes), w)
             }
             JobSource::Simulate(run) => {
                 let w = World::load_or_builtin(run.world.as_deref()).map_err(|e| e.to_string())?;
                 let cfg = run.config().map_err(|e| e.to_string())?;
                 let (l, _) = simulate(&w, &IrModel::default(), &cfg);
-                (l, None, Some(w))
+                (l, None, None, Some(w))
             }
         };
         let log_path = log_file
@@ -403,6 +413,7 @@ impl BatchRunner {
             spec,
             log,
             log_file,
+            log_bytes,
             world,
             variants,
             prepare_s: t0.elapsed().as_secs_f64(),
@@ -495,42 +506,71 @@ impl BatchRunner {
         let mut fusion_s = 0.0;
         let mut fuse_errors: Vec<Option<String>> = vec![None; plans.len()];
         let mut fuse_share: Vec<f64> = vec![0.0; plans.len()];
+        // A map the GPU cannot hold goes to the CPU (auto) or fails its variant alone,
+        // never the chunk.
+        let mut on_cpu = vec![false; plans.len()];
+        for (i, p) in plans.iter().enumerate() {
+            if let Err(why) = self.backend.fits(p.maps[0].cols, p.maps[0].rows) {
+                if self.config.cpu_fallback {
+                    on_cpu[i] = true;
+                } else {
+                    fuse_errors[i] = Some(format!(
+                        "--backend gpu: {why}; use --backend auto or cpu, coarser cells or a larger --max-gpu-mb"
+                    ));
+                }
+            }
+        }
+        let mut cpu = Backend::Cpu;
         for key in &keys {
             let model = match self.models.get(key) {
                 Some(Ok(m)) => m.clone(),
                 _ => continue,
             };
-            let idx: Vec<usize> = (0..plans.len())
-                .filter(|&i| plans[i].model_key == *key)
-                .collect();
-            let weights: Vec<f64> = idx
-                .iter()
-                .map(|&i| (plans[i].maps.len() * plan_stops(&ready, &plans[i]).len()) as f64)
-                .collect();
-            let total: f64 = weights.iter().sum::<f64>().max(1.0);
-            let t = Instant::now();
-            let result = {
-                let mut groups: Vec<FuseGroup> = Vec::new();
-                for p in plans.iter_mut() {
-                    if p.model_key != *key {
-                        continue;
-                    }
-                    let stops = plan_stops(&ready, p);
-                    groups.push(FuseGroup {
-                        maps: &mut p.maps,
-                        params: &p.params,
-                        stops,
-                    });
+            for cpu_pass in [false, true] {
+                let idx: Vec<usize> = (0..plans.len())
+                    .filter(|&i| {
+                        plans[i].model_key == *key
+                            && on_cpu[i] == cpu_pass
+                            && fuse_errors[i].is_none()
+                    })
+                    .collect();
+                if idx.is_empty() {
+                    continue;
                 }
-                self.backend.fuse_groups(&model, &mut groups)
-            };
-            let secs = t.elapsed().as_secs_f64();
-            fusion_s += secs;
-            for (&i, w) in idx.iter().zip(&weights) {
-                let n = plans[i].maps.len().max(1) as f64;
-                fuse_share[i] = secs * w / total / n;
-                if let Err(e) = &result {
-                    fuse_errors[i] = Some(e.to_string());
+                let weights: Vec<f64> = idx
+                    .iter()
+                    .map(|&i| (plans[i].maps.len() * plan_stops(&ready, &plans[i]).len()) as f64)
+                    .collect();
+                let total: f64 = weights.iter().sum::<f64>().max(1.0);
+                let t = Instant::now();
+                let result = {
+                    let mut groups: Vec<FuseGroup> = Vec::new();
+                    for (i, p) in plans.iter_mut().enumerate() {
+                        if !idx.contains(&i) {
+                            continue;
+                        }
+                        let stops = plan_stops(&ready, p);
+                        groups.push(FuseGroup {
+                            maps: &mut p.maps,
+                            params: &p.params,
+                            stops,
+                        });
+                    }
+                    let backend = if cpu_pass {
+                        &mut cpu
+                    } else {
+                        &mut self.backend
+                    };
+                    backend.fuse_groups(&model, &mut groups)
+                };
+                let secs = t.elapsed().as_secs_f64();
+                fusion_s += secs;
+                for (&i, w) in idx.iter().zip(&weights) {
+                    let n = plans[i].maps.len().max(1) as f64;
+                    fuse_share[i] = secs * w / total / n;
+                    if let Err(e) = &result {
+                        fuse_errors[i] = Some(e.to_string());
+                    }
                 }
             }
         }
@@ -549,23 +589,28 @@ impl BatchRunner {
                         variant: vi,
                         maps: ms,
                         fuse_s_per_map: fuse_share[pi],
+                        on_cpu: on_cpu[pi],
                     }),
                 }
             }
         }
-        let describe: HashMap<ModelKey, String> = keys
-            .iter()
-            .filter_map(|k| match self.models.get(k) {
-                Some(Ok(m)) => Some((k.clone(), self.backend.describe_for(m))),
-                _ => None,
-            })
-            .collect();
+        let describe_on = |b: &Backend| -> HashMap<ModelKey, String> {
+            keys.iter()
+                .filter_map(|k| match self.models.get(k) {
+                    Some(Ok(m)) => Some((k.clone(), b.describe_for(m))),
+                    _ => None,
+                })
+                .collect()
+        };
+        let describe = describe_on(&self.backend);
+        let describe_cpu = describe_on(&cpu);
         let out = self.config.out.clone();
         let written: Vec<(usize, usize, Result<Vec<SummaryRow>>)> = finish
             .into_par_iter()
             .map(|f| {
                 let job = &ready[f.job];
-                let r = write_variant(&out, job, f.variant, f.maps, f.fuse_s_per_map, &describe);
+                let names = if f.on_cpu { &describe_cpu } else { &describe };
+                let r = write_variant(&out, job, f.variant, f.maps, f.fuse_s_per_map, names);
                 (f.job, f.variant, r)
             })
             .collect();
@@ -690,7 +735,7 @@ fn write_variant(
         options: &v.options,
         model_source: spec.args.model_source(),
         log_file: job.log_file.as_deref(),
-        log_bytes: None,
+        log_bytes: job.log_bytes.as_deref(),
     };
     let dir = out.join(&job.spec.id).join(&spec.label);
     write_outputs(&dir, &results, &info, job.world.as_ref())?;

@@ -394,6 +394,21 @@ pub fn merge_shards(dir: &Path) -> Result<MergeReport> {
             ),
         ));
     }
+    // A shard killed midway has a summary of the jobs it got through, but no marker.
+    let unfinished: Vec<String> = (0..n)
+        .map(|i| Shard::summary_stem(Some(Shard { index: i, count: n })))
+        .filter(|stem| !dir.join(format!("{stem}.done")).is_file())
+        .collect();
+    if !unfinished.is_empty() {
+        return Err(Error::invalid(
+            dir,
+            format!(
+                "{} of {n} shards did not finish (no {}.done): run them again (their finished jobs are skipped)",
+                unfinished.len(),
+                unfinished.join(".done, ")
+            ),
+        ));
+    }
     let mut rows = Vec::new();
     for p in files.values() {
         rows.extend(read_jsonl(p)?);
@@ -476,6 +491,11 @@ mod tests {
             &[row(0, Status::Ok), row(2, Status::Skipped)],
         )
         .unwrap();
+        // Both summaries, but shard 0 was killed midway: no marker.
+        std::fs::write(dir.path().join("summary-shard-1-of-2.done"), "{}").unwrap();
+        let e = merge_shards(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("summary-shard-0-of-2.done"), "{e}");
+        std::fs::write(dir.path().join("summary-shard-0-of-2.done"), "{}").unwrap();
         let r = merge_shards(dir.path()).unwrap();
         assert_eq!((r.shards, r.rows, r.failed), (2, 4, 1));
         let merged = read_jsonl(&dir.path().join("summary.jsonl")).unwrap();

@@ -76,6 +76,13 @@ pub fn run(a: Args) -> Result<i32> {
         .collect();
     let stem = Shard::summary_stem(shard);
     remove_stale_temporaries(&a.out, &stem);
+    // STEM.done says this run (or shard) went through every job: batch-merge needs it.
+    let done_marker = a.out.join(format!("{stem}.done"));
+    match std::fs::remove_file(&done_marker) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(Error::io(&done_marker, e)),
+    }
     let mut backend = Backend::open(a.backend, a.verbose)?;
     backend.set_max_gpu_bytes(a.max_gpu_mb.saturating_mul(1 << 20));
     let backend_name = backend.describe();
@@ -85,6 +92,7 @@ pub fn run(a: Args) -> Result<i32> {
             out: a.out.clone(),
             force: a.force,
             jobs_at_once: a.jobs_at_once,
+            cpu_fallback: a.backend == BackendChoice::Auto,
         },
     );
     let tty = std::io::stderr().is_terminal();
@@ -123,6 +131,14 @@ pub fn run(a: Args) -> Result<i32> {
         Ok(())
     })?;
     bar.finish_and_clear();
+    crate::output::write_bytes(
+        &done_marker,
+        format!(
+            "{{\"jobs\": {}, \"failed\": {}}}\n",
+            report.jobs, report.jobs_failed
+        )
+        .as_bytes(),
+    )?;
     println!(
         "batch{}: {} jobs ({} mapped, {} skipped, {} failed), {} maps in {:.1} s (fusion {:.1} s on {backend_name}) -> {} ({stem}.jsonl, {stem}.csv)",
         shard.map_or(String::new(), |s| format!(" shard {s}")),

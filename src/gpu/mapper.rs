@@ -411,16 +411,20 @@ impl GpuMapper {
         for (gi, g) in groups.iter().enumerate() {
             check_group(gi, g, net)?;
         }
+        let cap = self.maps_cap();
         let mut units: Vec<Unit> = Vec::new();
         for g in groups.iter_mut() {
             if g.stops.is_empty() || g.maps.is_empty() || g.maps[0].sum.is_empty() {
                 continue;
             }
-            for (maps, params) in g
-                .maps
-                .chunks_mut(MAX_VARIANTS)
-                .zip(g.params.chunks(MAX_VARIANTS))
-            {
+            // A unit's maps share one network evaluation and must fit the memory
+            // bound together: as many as fit (at least one; a single map beyond the
+            // bound is refused below), at most MAX_VARIANTS.
+            let map_bytes = (g.maps[0].sum.len() * 4) as u64;
+            let per_unit = usize::try_from(cap / map_bytes.max(1))
+                .unwrap_or(usize::MAX)
+                .clamp(1, MAX_VARIANTS);
+            for (maps, params) in g.maps.chunks_mut(per_unit).zip(g.params.chunks(per_unit)) {
                 units.push(Unit {
                     maps,
                     params,
@@ -445,7 +449,6 @@ impl GpuMapper {
         let mut order: Vec<(usize, Unit)> = class_of.into_iter().zip(units).collect();
         order.sort_by_key(|(c, _)| *c);
         let mut units: Vec<Unit> = order.into_iter().map(|(_, u)| u).collect();
-        let cap = self.maps_cap();
         let mut stats = FuseStats::default();
         let mut rest: &mut [Unit] = &mut units;
         for n in class_sizes {

@@ -129,6 +129,19 @@ impl Backend {
         Ok(backend)
     }
 
+    /// Whether this backend can hold a `cols × rows` map (the CPU always can; the GPU
+    /// within its memory bound and the adapter's limits); the reason when not.
+    pub fn fits(&self, cols: usize, rows: usize) -> std::result::Result<(), String> {
+        match self {
+            #[cfg(feature = "gpu")]
+            Backend::Gpu(m) => m.fits(cols, rows),
+            _ => {
+                let _ = (cols, rows);
+                Ok(())
+            }
+        }
+    }
+
     /// A short name for messages.
     pub fn describe(&self) -> String {
         match self {
