@@ -442,7 +442,36 @@ impl BatchRunner {
                 Err(e) => rows.extend(failed_job_rows(j, &e)),
             }
         }
+        // Fused and written in parts whose maps, truth rasters and metrics fit the
+        // memory budget together (each variant alone was checked against its
+        // `max_memory` while preparing).
+        let mut fusion_s = 0.0;
+        let mut part: Vec<ReadyJob> = Vec::new();
+        let mut bytes = 0u64;
+        for job in ready {
+            let b = job_bytes(&job);
+            if !part.is_empty() && bytes.saturating_add(b) > crate::limits::DEFAULT_MAX_MEMORY {
+                let (r, f) = self.fuse_and_write(std::mem::take(&mut part))?;
+                rows.extend(r);
+                fusion_s += f;
+                bytes = 0;
+            }
+            bytes = bytes.saturating_add(b);
+            part.push(job);
+        }
+        if !part.is_empty() {
+            let (r, f) = self.fuse_and_write(part)?;
+            rows.extend(r);
+            fusion_s += f;
+        }
+        Ok((rows, fusion_s))
+    }
 
+    /// Fuses prepared jobs (map groups, one fusion call per model and backend) and
+    /// writes their variants' folders and job records; their rows and the seconds
+    /// spent fusing.
+    fn fuse_and_write(&mut self, ready: Vec<ReadyJob>) -> Result<(Vec<SummaryRow>, f64)> {
+        let mut rows = Vec::new();
         // Map groups: a job's variants that share model, grid and stop selection.
         let mut plans: Vec<GroupPlan> = Vec::new();
         for (ji, job) in ready.iter().enumerate() {
@@ -661,6 +690,19 @@ impl BatchRunner {
         }
         Ok((rows, fusion_s))
     }
+}
+
+/// Bytes a prepared job's variants plan to use while mapped together
+/// ([`crate::limits::map_job_bytes`] of each).
+fn job_bytes(job: &ReadyJob) -> u64 {
+    job.variants
+        .iter()
+        .flatten()
+        .map(|v| {
+            let o = &v.options;
+            crate::limits::map_job_bytes(o.cols, o.rows, o.variants.len(), job.world.is_some())
+        })
+        .fold(0u64, u64::saturating_add)
 }
 
 /// The stops a group fuses: its first member's selection (every member has the same
