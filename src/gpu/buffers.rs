@@ -45,7 +45,13 @@ impl GrowBuffer {
                     self.label
                 )));
             }
-            let size = need.next_power_of_two().min(max).max(need);
+            // Rounded up to whole MiB (not to a power of two, which could take up to
+            // twice the memory bound a batch was sized for).
+            let size = need
+                .div_ceil(1 << 20)
+                .saturating_mul(1 << 20)
+                .min(max)
+                .max(need);
             self.buffer = create(ctx, self.label, size, self.usage);
         }
         Ok(())
