@@ -1,5 +1,6 @@
-//! Fuzzing the parsers (world TOML, run log, model, calibration) and the command-line
-//! option parser with mutations of the shipped fixtures: no input may panic, and what
+//! Fuzzing the parsers (world TOML, run log, model, calibration, batch manifest, the
+//! service's map request) and the command-line option parser with mutations of the
+//! shipped fixtures: no input may panic, and what
 //! is accepted must be usable (finite geometry, finite network outputs, a map
 //! without NaN).
 //!
@@ -612,6 +613,101 @@ fn fuzz_command_line() {
                     }
                     _ => {}
                 }
+            }
+            Ok(())
+        })
+        .unwrap();
+    TALLY.report();
+}
+
+/// Every variant of an accepted manifest resolves to map options without a world
+/// (what the runner does first): a number the manifest let through must not panic
+/// there or produce a map of no cells.
+fn use_manifest(m: &gridfuse::batch::Manifest) -> Result<(), TestCaseError> {
+    prop_assert!(!m.jobs.is_empty());
+    for j in &m.jobs {
+        prop_assert!(!j.variants.is_empty());
+        for v in &j.variants {
+            if let Ok(o) = v.args.options(None) {
+                prop_assert!(o.cols > 0 && o.rows > 0 && o.cell_mm.is_finite());
+            }
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn fuzz_batch_manifests() {
+    static TALLY: Tally = Tally::new("batch manifest");
+    let jsonl = br#"{"id": "a", "log": "runs/a.jsonl", "world": "builtin:four_boxes", "variants": [{"fusion": "bayes"}, {"fusion": "pim-tan", "cell_mm": 0.5, "label": "fine"}]}
+{"id": "b", "world": "builtin:four_boxes", "seed": 3, "stops": 1000, "variants": [{}, {"poses": "truth", "size": [400, 300], "origin_mm": "-10,20"}]}
+{"id": "c", "log": "c.jsonl", "variants": [{"fusion": "all", "prior": "none", "clamp_belief": [0.12, 0.97], "extent_mm": "0,0,500,400"}]}
+"#
+    .to_vec();
+    let toml = br#"[[job]]
+id = "a"
+log = "runs/a.jsonl"
+
+[[job.variants]]
+fusion = "pim-power"
+pim_k = 2.5
+cell_mm = 2
+
+[[job]]
+id = "b"
+world = "builtin:passage"
+stops = 200
+seed = 4
+"#
+    .to_vec();
+    for (seeds, name) in [(vec![jsonl], "m.jsonl"), (vec![toml], "m.toml")] {
+        runner()
+            .run(&mutated(seeds), |doc| {
+                let text = String::from_utf8_lossy(&doc);
+                let r = gridfuse::batch::Manifest::parse(&text, Path::new(name));
+                TALLY.count(r.is_ok());
+                match r {
+                    Ok(m) => use_manifest(&m)?,
+                    Err(e) => {
+                        let m = e.to_string();
+                        prop_assert!(m.starts_with(name), "names the file: {m}");
+                    }
+                }
+                Ok(())
+            })
+            .unwrap();
+    }
+    TALLY.report();
+}
+
+#[test]
+fn fuzz_service_map_requests() {
+    use gridfuse::service::options::MapRequest;
+    static TALLY: Tally = Tally::new("service map request");
+    let seeds = vec![
+        br#"{"fusion": "pim-tan", "cell_mm": 5, "prior": "model", "poses": "odometry"}"#.to_vec(),
+        br#"{"fusion": "all", "size": "400x300", "origin_mm": [-100, 50], "clamp_belief": "0.12,0.97", "model": "builtin:paper"}"#.to_vec(),
+        br#"{"extent_mm": [0, 0, 800, 600], "saturation": "keep", "repeats": "fuse", "pim_k": 3}"#.to_vec(),
+    ];
+    runner()
+        .run(&mutated(seeds), |doc| {
+            let r = MapRequest::parse(&doc);
+            TALLY.count(r.is_ok());
+            match r {
+                Ok(req) => {
+                    // The normalised form means the same request: parsed again, it
+                    // normalises to itself (so identical requests share one id).
+                    let again = serde_json::to_vec(&req.normalised).unwrap();
+                    let back = MapRequest::parse(&again);
+                    prop_assert!(back.is_ok(), "normalised form refused: {:?}", back.err());
+                    prop_assert_eq!(back.unwrap().normalised, req.normalised);
+                }
+                // A client's message names keys as the client wrote them, never
+                // the command line's flags.
+                Err(m) => prop_assert!(
+                    !m.is_empty() && !m.contains("--"),
+                    "a message in the API's words: {m}"
+                ),
             }
             Ok(())
         })
