@@ -9,6 +9,8 @@
 //! [`FUSE_BAND_ROWS`] rows that hold at least one of those cells: the stop's work
 //! items (one workgroup each) in its dispatch.
 
+use glam::Vec2;
+
 use crate::fusion::cpu_mapper::MapStop;
 use crate::fusion::global_map::GlobalMap;
 use crate::gpu::layout::{GpuStop, FUSE_BAND_ROWS, FUSE_WG_COLS, HIDDEN_PAD};
@@ -126,10 +128,9 @@ pub fn stop_record(net: &Network, stop: &MapStop) -> GpuStop {
     let pre_raw = net.stop_pre(&stop.sensors);
     let mut pre = [0.0f32; HIDDEN_PAD];
     pre[..pre_raw.len()].copy_from_slice(&pre_raw);
-    let (sin_t, cos_t) = stop.theta_rad.sin_cos();
     GpuStop {
-        pos_mm: [stop.x_mm, stop.y_mm],
-        cos_sin: [cos_t, sin_t],
+        pos_mm: Vec2::new(stop.x_mm, stop.y_mm),
+        cos_sin: stop.cos_sin(),
         pre: bytemuck::cast(pre),
         row0: 0,
         n_rows: 0,

@@ -7,6 +7,7 @@
 use std::collections::HashMap;
 
 use bytemuck::Zeroable;
+use glam::Vec2;
 
 use crate::error::{Error, Result};
 use crate::fusion::cpu_mapper::MapStop;
@@ -119,7 +120,7 @@ impl GpuIsm {
         let pts: Vec<EvalPoint> = points
             .iter()
             .map(|&(s, p)| EvalPoint {
-                pos_mm: p,
+                pos_mm: Vec2::from(p),
                 stop: s as u32,
                 _pad: 0,
             })

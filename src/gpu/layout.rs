@@ -15,6 +15,7 @@
 //! constants. One pipeline per network (and rule) is built and cached.
 
 use bytemuck::{Pod, Zeroable};
+use glam::Vec2;
 
 use crate::constants::{ISM_HIDDEN, N_SENSORS};
 use crate::fusion::rule::FusionRule;
@@ -52,7 +53,7 @@ pub const MAX_VARIANTS: usize = 8;
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct FuseParams {
     /// World position of the lower-left corner of cell (0, 0), mm.
-    pub origin_mm: [f32; 2],
+    pub origin_mm: Vec2,
     /// Cell edge, mm.
     pub cell_mm: f32,
     /// Local-map radius R, mm.
@@ -81,9 +82,10 @@ pub struct FuseParams {
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct GpuStop {
     /// Robot position, mm (world frame).
-    pub pos_mm: [f32; 2],
-    /// (cos θ, sin θ) of the heading, computed on the CPU with `f32::sin_cos`.
-    pub cos_sin: [f32; 2],
+    pub pos_mm: Vec2,
+    /// (cos θ, sin θ) of the heading, computed on the CPU with `f32::sin_cos`
+    /// ([`crate::fusion::MapStop::cos_sin`]).
+    pub cos_sin: Vec2,
     /// Sensor half of the first layer, `Network::stop_pre`, zero-padded, in vec4s.
     pub pre: [[f32; 4]; HIDDEN_VEC4],
     /// First map row of this stop's span table.
@@ -128,7 +130,7 @@ impl GpuStop {
 #[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
 pub struct EvalPoint {
     /// World position, mm.
-    pub pos_mm: [f32; 2],
+    pub pos_mm: Vec2,
     /// Index of the stop in the stop buffer.
     pub stop: u32,
     /// Padding to the WGSL struct's size; always 0.

@@ -45,6 +45,7 @@
 
 use std::collections::HashMap;
 
+use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
@@ -503,7 +504,7 @@ impl GpuMapper {
 
         // The grid (the variants' constants are in the pipeline).
         let fp = FuseParams {
-            origin_mm: grid.origin_mm,
+            origin_mm: Vec2::from(grid.origin_mm),
             cell_mm: grid.cell_mm,
             radius_mm: radius,
             cols: grid.cols as u32,
