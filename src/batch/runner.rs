@@ -27,13 +27,13 @@ use serde_json::{json, Value};
 
 use crate::batch::manifest::{JobSource, JobSpec, VariantSpec};
 use crate::batch::summary::{Status, SummaryRow, TIMING_FIELDS};
-use crate::cli::map_args::check_fusable;
+use crate::cli::map_args::LogPlan;
 use crate::fusion::{FuseGroup, FusionParams, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
 use crate::pipeline::map_job::{
-    select_stops, write_outputs, MapJob, MapOptions, MapResult, RunInfo, SelectedStops,
+    write_outputs, MapJob, MapOptions, MapResult, RunInfo, SelectedStops,
 };
-use crate::pipeline::{Backend, MapGrid, PoseSource, StopsOutside};
+use crate::pipeline::{Backend, PoseSource};
 use crate::robot::simulator::simulate;
 use crate::robot::IrModel;
 use crate::runlog::RunLog;
@@ -377,30 +377,15 @@ impl BatchRunner {
                 // What `map` and `fuse` do: the map follows the run when no world,
                 // size or extent is given; a run with nothing to fuse, or none of
                 // whose stops lies on the map, is refused.
-                let options = v
+                let LogPlan {
+                    options, selected, ..
+                } = v
                     .args
-                    .options_for_log(world.as_ref(), &log, &log_path, model.radius_mm())
+                    .plan_log(world.as_ref(), &log, &log_path, model.radius_mm())
                     .map_err(|e| e.to_string())?;
                 v.args
                     .check_memory(&options, world.is_some(), 0)
                     .map_err(|e| e.to_string())?;
-                let selected = select_stops(&log, &options.stop_policy(), &log_path)
-                    .map_err(|e| e.to_string())?;
-                check_fusable(&log, &selected, &log_path).map_err(|e| e.to_string())?;
-                let grid = MapGrid {
-                    cols: options.cols,
-                    rows: options.rows,
-                    origin_mm: options.origin_mm,
-                };
-                let extent = grid.extent(options.cell_mm);
-                let outside = StopsOutside::count(&selected.stops, &extent, model.radius_mm());
-                if outside.missed == outside.total {
-                    return Err(format!(
-                        "{}: no fused stop lies on the map: {}",
-                        log_path.display(),
-                        outside.describe(&extent)
-                    ));
-                }
                 Ok(ReadyVariant {
                     options,
                     model_key: key,

@@ -5,17 +5,17 @@ use std::path::{Path, PathBuf};
 use clap::Args as ClapArgs;
 
 use crate::cli::common::progress_bar;
-use crate::cli::map_args::{check_fusable, MapArgs};
+use crate::cli::map_args::{LogPlan, MapArgs};
 use crate::cli::simulate::{summary_line, RunArgs};
 use crate::limits;
 use crate::output::{check_not_input, AtomicDir};
-use crate::pipeline::map_job::{metrics_markdown, select_stops, write_outputs, RunInfo};
-use crate::pipeline::{Backend, MapGrid, MapJob, StopsOutside};
+use crate::pipeline::map_job::{metrics_markdown, write_outputs, RunInfo};
+use crate::pipeline::{Backend, MapJob};
 use crate::robot::simulator::simulate;
 use crate::robot::IrModel;
 use crate::runlog::RunLog;
 use crate::world::World;
-use crate::{Error, Result};
+use crate::Result;
 
 /// Simulate (with UMBmark-calibrated odometry and periodic correction by default) and
 /// map; writes map.png, map.pgm/.yaml, map.npy, metrics.json and run.jsonl into --out.
@@ -63,25 +63,12 @@ pub fn map_log_bytes(
 ) -> Result<()> {
     let model = m.load_model()?;
     let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
-    let options = m.options_for_log(world, log, log_path, model.radius_mm())?;
-    let selected = select_stops(log, &options.stop_policy(), log_path)?;
-    check_fusable(log, &selected, log_path)?;
-    let grid = MapGrid {
-        cols: options.cols,
-        rows: options.rows,
-        origin_mm: options.origin_mm,
-    };
-    let extent = grid.extent(options.cell_mm);
-    let outside = StopsOutside::count(&selected.stops, &extent, model.radius_mm());
-    if outside.missed == outside.total {
-        return Err(Error::invalid(
-            log_path,
-            format!(
-                "no fused stop lies on the map: {}; give an --extent-mm that covers the run, or leave out --size, --extent-mm and --world so that the map follows it",
-                outside.describe(&extent)
-            ),
-        ));
-    }
+    let LogPlan {
+        options,
+        selected,
+        extent,
+        outside,
+    } = m.plan_log(world, log, log_path, model.radius_mm())?;
     if outside.outside > 0 {
         eprintln!("gridfuse: warning: {}", outside.describe(&extent));
     }

@@ -9,7 +9,7 @@ use crate::ism::analytic::AnalyticIsm;
 use crate::ism::model_file::Model;
 use crate::ism::{IsmKind, SensorModel};
 use crate::limits::{self, MemoryArg};
-use crate::pipeline::extent::{MapExtent, MapGrid, AUTO_MARGIN_MM};
+use crate::pipeline::extent::{MapExtent, MapGrid, StopsOutside, AUTO_MARGIN_MM};
 use crate::pipeline::map_job::{select_stops, SelectedStops};
 use crate::pipeline::{
     BackendChoice, MapOptions, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy,
@@ -357,6 +357,57 @@ impl MapArgs {
         }
         Ok(o)
     }
+
+    /// `log` resolved for mapping as `map`, `fuse`, `batch` and `serve` all do it: the
+    /// options ([`MapArgs::options_for_log`]), the stops to fuse, the part of the world
+    /// the map covers and the stops outside it. A log with nothing to fuse, or none of
+    /// whose fused stops lies on the map, is an error naming `log_path`.
+    pub fn plan_log(
+        &self,
+        world: Option<&World>,
+        log: &RunLog,
+        log_path: &Path,
+        radius_mm: f32,
+    ) -> Result<LogPlan> {
+        let options = self.options_for_log(world, log, log_path, radius_mm)?;
+        let selected = select_stops(log, &options.stop_policy(), log_path)?;
+        check_fusable(log, &selected, log_path)?;
+        let grid = MapGrid {
+            cols: options.cols,
+            rows: options.rows,
+            origin_mm: options.origin_mm,
+        };
+        let extent = grid.extent(options.cell_mm);
+        let outside = StopsOutside::count(&selected.stops, &extent, radius_mm);
+        if outside.missed == outside.total {
+            return Err(Error::invalid(
+                log_path,
+                format!(
+                    "no fused stop lies on the map: {}; give an extent that covers the run (--extent-mm), or leave out the size (--size) and extent so that the map follows it",
+                    outside.describe(&extent)
+                ),
+            ));
+        }
+        Ok(LogPlan {
+            options,
+            selected,
+            extent,
+            outside,
+        })
+    }
+}
+
+/// A log resolved for mapping ([`MapArgs::plan_log`]).
+#[derive(Debug, Clone)]
+pub struct LogPlan {
+    /// The options, the grid fitted to the run when the map follows it.
+    pub options: MapOptions,
+    /// The stops to fuse.
+    pub selected: SelectedStops,
+    /// The part of the world the map covers, mm.
+    pub extent: MapExtent,
+    /// The fused stops outside the map (some, never all).
+    pub outside: StopsOutside,
 }
 
 /// Refuses a log with no stops, or none left to fuse after the selection.

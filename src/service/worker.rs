@@ -11,13 +11,13 @@ use rayon::prelude::*;
 
 use serde_json::Value;
 
-use crate::cli::map_args::{check_fusable, MapArgs};
+use crate::cli::map_args::{LogPlan, MapArgs};
 use crate::fusion::cpu_mapper::for_each_disc_cell;
 use crate::fusion::{FuseGroup, FusionParams, GlobalMap};
 use crate::ism::SensorModel;
 use crate::limits::{self, MemoryBudget};
-use crate::pipeline::map_job::{select_stops, write_outputs, RunInfo, SelectedStops};
-use crate::pipeline::{Backend, MapGrid, MapJob, MapOptions, StopsOutside};
+use crate::pipeline::map_job::{write_outputs, RunInfo, SelectedStops};
+use crate::pipeline::{Backend, MapJob, MapOptions};
 use crate::runlog::RunLog;
 use crate::service::jobs::{JobState, MapRecord};
 use crate::service::run_cache::CachedRun;
@@ -64,7 +64,9 @@ pub struct Plan {
 pub fn plan(log: &RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -> Result<Plan> {
     let path = Path::new(RUN_NAME);
     let world = header_world(log)?;
-    let options = args.options_for_log(world.as_ref(), log, path, model.radius_mm())?;
+    let LogPlan {
+        options, selected, ..
+    } = args.plan_log(world.as_ref(), log, path, model.radius_mm())?;
     let cells = options.cols as u64 * options.rows as u64;
     if cells > max_cells {
         return Err(Error::Usage(format!(
@@ -73,24 +75,6 @@ pub fn plan(log: &RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -
         )));
     }
     args.check_memory(&options, world.is_some(), 0)?;
-    let selected = select_stops(log, &options.stop_policy(), path)?;
-    check_fusable(log, &selected, path)?;
-    let grid = MapGrid {
-        cols: options.cols,
-        rows: options.rows,
-        origin_mm: options.origin_mm,
-    };
-    let extent = grid.extent(options.cell_mm);
-    let outside = StopsOutside::count(&selected.stops, &extent, model.radius_mm());
-    if outside.missed == outside.total {
-        return Err(Error::invalid(
-            path,
-            format!(
-                "no fused stop lies on the map: {}; give an `extent_mm` that covers the run, or leave out `size` and `extent_mm` so that the map follows it",
-                outside.describe(&extent)
-            ),
-        ));
-    }
     Ok(Plan {
         world,
         options,
