@@ -76,6 +76,7 @@ pub mod odometry;
 pub mod output;
 pub mod pipeline;
 pub mod progress;
+pub mod refine;
 pub mod robot;
 pub mod runlog;
 #[cfg(feature = "serve")]
