@@ -199,7 +199,15 @@ fn main() {
             odom = c.apply(&odom);
             outln!("  oracle calibration alpha {:.3}°/m beta {:.4}: odometry {:.1} mm -> {:.1} mm", c.alpha_rad_per_mm.to_degrees() * 1000.0, c.beta, before.0, path_error(&odom, &truth).0);
         }
-        let mut scorer = CpuScorer;
+        let mut cpu = CpuScorer;
+        let mut gpu_s;
+        let scorer: &mut dyn gridfuse::refine::Scorer = if args.iter().any(|a| a == "--gpu") {
+            let ctx = gridfuse::gpu::GpuContext::new(false).unwrap();
+            gpu_s = gridfuse::gpu::GpuScorer::new(&ctx).unwrap();
+            &mut gpu_s
+        } else {
+            &mut cpu
+        };
         let mut params = RefineParams::default();
         if let Some(v) = get("--min-score") { params.min_score = v.parse().unwrap(); }
         if let Some(v) = get("--tau") { params.temperature = v.parse().unwrap(); }
@@ -212,13 +220,15 @@ fn main() {
         if let Some(v) = get("--damp") { params.align.damping = v.parse().unwrap(); }
         if let Some(v) = get("--fine-cell") { params.fine.cell_mm = v.parse().unwrap(); }
         if let Some(v) = get("--fine-half") { params.search.fine_half_cells = v.parse().unwrap(); }
+        if let Some(v) = get("--max-range") { let (a, b) = v.split_once(',').unwrap(); params.search.range_mm.1 = a.parse().unwrap(); params.search.range_deg.1 = b.parse().unwrap(); }
+        if let Some(v) = get("--l0") { let f: Vec<f32> = v.split(',').map(|x| x.parse().unwrap()).collect(); params.decimated.cell_mm = f[0]; params.decimated.hit_sigma_mm = f[1]; params.decimated.free_sigma_mm = f[1]; params.search.decimated_step_deg = f[2]; params.search.peaks = f[3] as usize; }
         if let Some(v) = get("--w0") { params.first_window_stops = v.parse().unwrap(); }
         if let Some(v) = get("--align-iters") { params.align.iterations = v.parse().unwrap(); }
         if let Some(v) = get("--excl") { params.align.exclude_stops = v.parse().unwrap(); }
         if let Some(v) = get("--psig") { params.align.point_sigma_mm = v.parse().unwrap(); }
         if let Some(v) = get("--s0") { params.align.sigma_start_mm = v.parse().unwrap(); }
         if let Some(v) = get("--s1") { params.align.sigma_end_mm = v.parse().unwrap(); }
-        let mut refiner = PoseRefiner::new(params, &mut scorer);
+        let mut refiner = PoseRefiner::new(params, scorer);
         let mut log = log;
         for (s, p) in log.stops.iter_mut().zip(&odom) {
             s.odom_pose = *p;

@@ -137,6 +137,46 @@ pub struct EvalPoint {
     pub _pad: u32,
 }
 
+/// One search of the correlative-matching kernel: where its field, points, rotations
+/// and scores sit in the batch's buffers, and its candidate grid.
+///
+/// WGSL twin: `struct MatchSearch` in `shaders/correlative_match.wgsl`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Pod, Zeroable)]
+pub struct GpuMatchSearch {
+    /// Lower-left corner of field cell (0, 0), mm.
+    pub origin_mm: [f32; 2],
+    /// Rotation pivot, mm.
+    pub pivot_mm: [f32; 2],
+    /// Field cell edge, mm.
+    pub cell_mm: f32,
+    /// Field columns.
+    pub cols: u32,
+    /// Field rows.
+    pub rows: u32,
+    /// First cell of the field in the fields buffer.
+    pub field_offset: u32,
+    /// First point in the weights buffer.
+    pub weight_offset: u32,
+    /// Points.
+    pub n_points: u32,
+    /// First entry in the cells buffer (rotation-major, `n_points` per rotation).
+    pub cell_offset: u32,
+    /// Rotations.
+    pub n_rot: u32,
+    /// Shifts span −half_cells..=half_cells.
+    pub half_cells: u32,
+    /// 2·half_cells + 1.
+    pub side: u32,
+    /// First score in the scores buffer.
+    pub out_offset: u32,
+    /// Padding; always 0.
+    pub _pad: u32,
+}
+
+/// Workgroup size of the correlative-matching kernel (`MATCH_WORKGROUP` in its file).
+pub const MATCH_WORKGROUP: u32 = 64;
+
 /// The kernels in `shaders/`, one WGSL file each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Kernel {
@@ -146,17 +186,22 @@ pub enum Kernel {
     /// `shaders/fuse.wgsl`: the rotated fusion of stop k of every map group of a
     /// batch into its maps. CPU twin: [`crate::fusion::cpu_mapper::fuse_stops_multi`].
     Fuse,
+    /// `shaders/correlative_match.wgsl`: candidate rigid motions of a window's points
+    /// scored against a match field (pose refinement). A complete file of its own.
+    /// CPU twin: [`crate::refine::correlative::score_grid`].
+    CorrelativeMatch,
 }
 
 impl Kernel {
     /// Every kernel.
-    pub const ALL: [Kernel; 2] = [Kernel::IsmEval, Kernel::Fuse];
+    pub const ALL: [Kernel; 3] = [Kernel::IsmEval, Kernel::Fuse, Kernel::CorrelativeMatch];
 
     /// Entry-point name.
     pub fn entry_point(self) -> &'static str {
         match self {
             Kernel::IsmEval => "ism_eval",
             Kernel::Fuse => "fuse",
+            Kernel::CorrelativeMatch => "correlative_match",
         }
     }
 
@@ -165,6 +210,7 @@ impl Kernel {
         match self {
             Kernel::IsmEval => "ism_eval.wgsl",
             Kernel::Fuse => "fuse.wgsl",
+            Kernel::CorrelativeMatch => "correlative_match.wgsl",
         }
     }
 
@@ -172,6 +218,7 @@ impl Kernel {
         match self {
             Kernel::IsmEval => include_str!("../../shaders/ism_eval.wgsl"),
             Kernel::Fuse => include_str!("../../shaders/fuse.wgsl"),
+            Kernel::CorrelativeMatch => include_str!("../../shaders/correlative_match.wgsl"),
         }
     }
 }
@@ -387,8 +434,15 @@ pub fn prelude() -> String {
 }
 
 /// The pieces of one kernel's source, in order, as (file name, text): the generated
-/// prelude, the shared files, the generated network, then the kernel's own file.
+/// prelude, the shared files, the generated network, then the kernel's own file — or,
+/// for a complete kernel ([`Kernel::CorrelativeMatch`]), its file alone.
 pub fn kernel_parts(kernel: Kernel) -> Vec<(String, String)> {
+    if kernel == Kernel::CorrelativeMatch {
+        return vec![(
+            format!("shaders/{}", kernel.file_name()),
+            kernel.body().to_string(),
+        )];
+    }
     let mut parts = vec![("src/gpu/layout.rs (prelude)".to_string(), prelude())];
     for (name, src) in SHARED_SOURCES {
         parts.push((format!("shaders/{name}"), src.to_string()));

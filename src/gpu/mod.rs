@@ -35,7 +35,9 @@ pub mod context;
 pub mod ism_eval;
 pub mod layout;
 pub mod mapper;
+pub mod scorer;
 
 pub use context::{adapter_available, GpuContext};
 pub use ism_eval::GpuIsm;
 pub use mapper::{FuseGroup, FuseStats, GpuMapper};
+pub use scorer::GpuScorer;

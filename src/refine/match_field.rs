@@ -77,13 +77,17 @@ impl MatchField {
         };
         let mut density = vec![0.0f32; cols * rows];
         f.splat(&mut density, hits, p.hit_sigma_mm);
-        for (o, d) in f.occ.iter_mut().zip(&density) {
-            *o = 1.0 - (-d).exp();
+        for (o, &d) in f.occ.iter_mut().zip(&density) {
+            if d > 0.0 {
+                *o = 1.0 - (-d).exp();
+            }
         }
         density.iter_mut().for_each(|d| *d = 0.0);
         f.splat(&mut density, free, p.free_sigma_mm);
-        for (o, d) in f.free.iter_mut().zip(&density) {
-            *o = 1.0 - (-d).exp();
+        for (o, &d) in f.free.iter_mut().zip(&density) {
+            if d > 0.0 {
+                *o = 1.0 - (-d).exp();
+            }
         }
         Some(f)
     }
@@ -116,31 +120,44 @@ impl MatchField {
 
     fn splat(&self, density: &mut [f32], pts: &[[f32; 2]], sigma: f32) {
         // exp(−(x² + y²)/2σ²) = exp(−x²/2σ²)·exp(−y²/2σ²): one row and one column of
-        // weights per point.
+        // weights per point, from a table over sixteenths of a cell of where the point
+        // lies in its cell (a shift of at most 1/32 of a cell).
+        const SUB: usize = 16;
         let reach = (3.0 * sigma / self.cell_mm).ceil() as i64;
         let inv = 1.0 / (2.0 * sigma * sigma);
         let span = (2 * reach + 1) as usize;
-        let mut wx = vec![0.0f32; span];
-        let mut wy = vec![0.0f32; span];
+        let table: Vec<f32> = (0..SUB)
+            .flat_map(|f| {
+                let frac = (f as f32 + 0.5) / SUB as f32;
+                (0..span).map(move |k| {
+                    let x = ((k as i64 - reach) as f32 + 0.5 - frac) * self.cell_mm;
+                    (-(x * x) * inv).exp()
+                })
+            })
+            .collect();
         for q in pts {
-            let cx = ((q[0] - self.origin_mm[0]) / self.cell_mm).floor() as i64;
-            let cy = ((q[1] - self.origin_mm[1]) / self.cell_mm).floor() as i64;
-            for k in 0..span {
-                let o = k as i64 - reach;
-                let x = self.origin_mm[0] + ((cx + o) as f32 + 0.5) * self.cell_mm - q[0];
-                let y = self.origin_mm[1] + ((cy + o) as f32 + 0.5) * self.cell_mm - q[1];
-                wx[k] = (-(x * x) * inv).exp();
-                wy[k] = (-(y * y) * inv).exp();
-            }
+            let u = (q[0] - self.origin_mm[0]) / self.cell_mm;
+            let v = (q[1] - self.origin_mm[1]) / self.cell_mm;
+            let (cx, cy) = (u.floor() as i64, v.floor() as i64);
+            let fx = (((u - u.floor()) * SUB as f32) as usize).min(SUB - 1);
+            let fy = (((v - v.floor()) * SUB as f32) as usize).min(SUB - 1);
+            let wx = &table[fx * span..(fx + 1) * span];
+            let wy = &table[fy * span..(fy + 1) * span];
             let r_lo = (cy - reach).max(0);
             let r_hi = (cy + reach).min(self.rows as i64 - 1);
             let c_lo = (cx - reach).max(0);
             let c_hi = (cx + reach).min(self.cols as i64 - 1);
+            if r_lo > r_hi || c_lo > c_hi {
+                continue;
+            }
+            let k0 = (c_lo - cx + reach) as usize;
+            let w_cols = &wx[k0..k0 + (c_hi - c_lo + 1) as usize];
             for r in r_lo..=r_hi {
                 let w_r = wy[(r - cy + reach) as usize];
-                let row = &mut density[r as usize * self.cols..(r as usize + 1) * self.cols];
-                for c in c_lo..=c_hi {
-                    row[c as usize] += w_r * wx[(c - cx + reach) as usize];
+                let start = r as usize * self.cols + c_lo as usize;
+                let row = &mut density[start..start + w_cols.len()];
+                for (d, w) in row.iter_mut().zip(w_cols) {
+                    *d += w_r * w;
                 }
             }
         }

@@ -51,6 +51,12 @@ pub struct SearchParams {
     pub range_deg: (f64, f64),
     /// Ranges of the final passes, mm and degrees.
     pub final_range: (f64, f64),
+    /// A search wider than this (mm, degrees) starts with a decimated search.
+    pub wide: (f64, f64),
+    /// Rotation step of the decimated search, degrees.
+    pub decimated_step_deg: f32,
+    /// Peaks of the decimated search searched further.
+    pub peaks: usize,
 }
 
 impl Default for SearchParams {
@@ -58,11 +64,14 @@ impl Default for SearchParams {
         SearchParams {
             coarse_step_deg: 1.0,
             fine_step_deg: 0.25,
-            fine_half_cells: 4,
-            fine_half_steps: 4,
+            fine_half_cells: 3,
+            fine_half_steps: 3,
             range_mm: (20.0, 100.0),
             range_deg: (4.0, 15.0),
             final_range: (12.0, 3.0),
+            wide: (16.0, 4.0),
+            decimated_step_deg: 3.0,
+            peaks: 6,
         }
     }
 }
@@ -90,6 +99,8 @@ pub struct RefineParams {
     pub odometry: OdometryNoise,
     /// Search ranges and steps.
     pub search: SearchParams,
+    /// The decimated fields of wide searches.
+    pub decimated: FieldParams,
     /// Score units per unit of log-likelihood (τ): candidate weights are
     /// exp((score − best)/τ).
     pub temperature: f32,
@@ -135,6 +146,12 @@ impl Default for RefineParams {
             first_window_stops: 12,
             odometry: OdometryNoise::default(),
             search: SearchParams::default(),
+            decimated: FieldParams {
+                cell_mm: 12.0,
+                hit_sigma_mm: 8.0,
+                free_sigma_mm: 8.0,
+                margin_mm: 24.0,
+            },
             temperature: 1.0,
             min_score: 1.0,
             min_overlap: 6,
@@ -638,6 +655,10 @@ impl<'s> PoseRefiner<'s> {
 
     /// Matches each search's window against its map: coarse search of every search in
     /// one batch, then fine search in one batch.
+    /// Matches each search's window against its map, all searches of a stage in one
+    /// batch: a decimated search over the whole range for wide searches (their best
+    /// few peaks kept), the coarse search (over the whole range, or around each peak),
+    /// then the fine search around the coarse best.
     fn match_to_maps(
         &mut self,
         windows: &[Window],
@@ -645,125 +666,179 @@ impl<'s> PoseRefiner<'s> {
         searches: &[MapSearch],
     ) -> Result<Vec<Option<MapMatch>>> {
         let p = self.params;
-        let mut jobs = Vec::with_capacity(searches.len());
-        let t0 = Instant::now();
+        let tau = p.temperature;
         let moving: Vec<Vec<MatchPoint>> = searches
             .iter()
             .map(|s| transform_points(&windows[s.k].points, s.x0))
             .collect();
-        let coarse_fields: Vec<MatchField> = searches
+        let wide: Vec<bool> = searches
+            .iter()
+            .map(|s| s.range_mm > p.search.wide.0 || s.range_deg > p.search.wide.1)
+            .collect();
+        let trial_of = |s: &MapSearch| MatchTrial {
+            pass: self.pass,
+            anchor_i: usize::MAX,
+            anchor_j: windows[s.k].anchor,
+            t0: s.x0,
+            accepted: None,
+            refused: None,
+            score: f32::NAN,
+        };
+        // Per search: the starting poses of its coarse grids.
+        let mut starts: Vec<Vec<Pose>> = searches.iter().map(|s| vec![s.x0]).collect();
+        // Per search: the covariance from the decimated grid, when there is one.
+        let mut decimated_cov: Vec<Option<Mat3>> = vec![None; searches.len()];
+        let mut refused: Vec<Option<&'static str>> = vec![None; searches.len()];
+
+        // Level 0: the decimated search of the wide ones.
+        let wide_ix: Vec<usize> = (0..searches.len()).filter(|&i| wide[i]).collect();
+        if !wide_ix.is_empty() {
+            let t0 = Instant::now();
+            let fields: Vec<MatchField> = wide_ix
+                .par_iter()
+                .map(|&i| {
+                    let s = &searches[i];
+                    map_field(
+                        windows,
+                        nodes,
+                        &s.sources,
+                        &moving[i],
+                        s.range_mm as f32 + p.decimated.margin_mm,
+                        &p.decimated,
+                    )
+                })
+                .collect();
+            let jobs: Vec<ScoreJob> = wide_ix
+                .iter()
+                .enumerate()
+                .map(|(f, &i)| {
+                    let s = &searches[i];
+                    self.grid_job(
+                        f,
+                        &moving[i],
+                        s.range_mm,
+                        s.range_deg,
+                        p.decimated.cell_mm,
+                        p.search.decimated_step_deg,
+                    )
+                })
+                .collect();
+            self.field_seconds += t0.elapsed().as_secs_f64();
+            let t1 = Instant::now();
+            let scores = self.scorer.score(&fields, &jobs)?;
+            self.score_seconds += t1.elapsed().as_secs_f64();
+            for ((&i, job), sc) in wide_ix.iter().zip(&jobs).zip(&scores) {
+                let s = &searches[i];
+                let g = &job.grid;
+                let cell = p.decimated.cell_mm;
+                let prior = prior_weights(s);
+                let peaks = peaks(sc, g, cell, tau, prior, p.search.peaks);
+                if on_border(g, peaks[0]) {
+                    refused[i] = Some("border");
+                    continue;
+                }
+                decimated_cov[i] = Some(pose_covariance(s.x0, g, cell, sc, peaks[0], tau));
+                starts[i] = peaks
+                    .iter()
+                    .map(|&c| {
+                        let (dt, d) = g.motion(c, cell);
+                        candidate_pose(s.x0, g.pivot_mm, dt, d)
+                    })
+                    .collect();
+            }
+        }
+
+        // Level 1: coarse grids, the whole range or around each peak.
+        let t0 = Instant::now();
+        let live: Vec<usize> = (0..searches.len())
+            .filter(|&i| refused[i].is_none())
+            .collect();
+        let coarse_fields: Vec<MatchField> = live
             .par_iter()
-            .zip(&moving)
-            .map(|(s, pts)| {
+            .map(|&i| {
+                let s = &searches[i];
+                let reach = if wide[i] {
+                    p.decimated.cell_mm * 2.0
+                } else {
+                    s.range_mm as f32
+                };
+                let pts: Vec<MatchPoint> = starts[i]
+                    .iter()
+                    .flat_map(|&x| transform_points(&windows[s.k].points, x))
+                    .collect();
                 map_field(
                     windows,
                     nodes,
                     &s.sources,
-                    pts,
-                    s.range_mm as f32 + p.coarse.margin_mm,
+                    &pts,
+                    reach + p.coarse.margin_mm,
                     &p.coarse,
                 )
             })
             .collect();
-        for (si, (s, pts)) in searches.iter().zip(moving).enumerate() {
-            let pivot = pivot_of(&pts);
-            jobs.push(ScoreJob {
-                field: si,
-                points: pts,
-                grid: CandidateGrid {
-                    pivot_mm: pivot,
-                    half_cells: (s.range_mm / p.coarse.cell_mm as f64).ceil() as u32,
-                    half_steps_theta: (s.range_deg / p.search.coarse_step_deg as f64).ceil() as u32,
-                    theta_step_rad: p.search.coarse_step_deg.to_radians(),
-                },
-            });
+        let mut jobs = Vec::new();
+        let mut owner = Vec::new();
+        for (f, &i) in live.iter().enumerate() {
+            let s = &searches[i];
+            for &x in &starts[i] {
+                let pts = transform_points(&windows[s.k].points, x);
+                let (r_mm, r_deg) = if wide[i] {
+                    (
+                        f64::from(p.decimated.cell_mm),
+                        f64::from(p.search.decimated_step_deg),
+                    )
+                } else {
+                    (s.range_mm, s.range_deg)
+                };
+                jobs.push(self.grid_job(
+                    f,
+                    &pts,
+                    r_mm,
+                    r_deg,
+                    p.coarse.cell_mm,
+                    p.search.coarse_step_deg,
+                ));
+                owner.push((i, x));
+            }
         }
         self.field_seconds += t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let coarse_scores = self.scorer.score(&coarse_fields, &jobs)?;
         self.score_seconds += t1.elapsed().as_secs_f64();
-        let mut out = vec![None; searches.len()];
-        let mut stage = Vec::new();
-        let mut fine_jobs = Vec::new();
-        for (si, ((s, job), scores)) in searches.iter().zip(&jobs).zip(&coarse_scores).enumerate() {
+        // The best coarse candidate of each search over its grids.
+        let mut best: Vec<Option<(f32, Pose, Mat3)>> = vec![None; searches.len()];
+        for ((job, sc), &(i, x)) in jobs.iter().zip(&coarse_scores).zip(&owner) {
+            let s = &searches[i];
             let g = &job.grid;
             let cell = p.coarse.cell_mm;
-            let sig_xy = (s.range_mm / 2.0) as f32;
-            let sig_t = (s.range_deg.to_radians() / 2.0) as f32;
-            let tau = p.temperature;
-            let mut best = 0usize;
-            let mut best_v = f32::NEG_INFINITY;
-            for (c, &v) in scores.iter().enumerate() {
-                let (dt, d) = g.motion(c, cell);
-                let pr = 0.5
-                    * ((d[0] * d[0] + d[1] * d[1]) / (sig_xy * sig_xy) + dt * dt / (sig_t * sig_t));
-                let v = v / tau - pr;
-                if v > best_v {
-                    best_v = v;
-                    best = c;
-                }
-            }
-            let (kb, iyb, ixb) = g.unpack(best);
-            let edge = |i: usize, n: usize| i == 0 || i + 1 == n;
-            let trial = MatchTrial {
-                pass: self.pass,
-                anchor_i: usize::MAX,
-                anchor_j: windows[s.k].anchor,
-                t0: s.x0,
-                accepted: None,
-                refused: None,
-                score: f32::NAN,
-            };
-            if edge(kb, g.thetas()) || edge(iyb, g.side()) || edge(ixb, g.side()) {
-                self.trials.push(MatchTrial {
-                    refused: Some("border"),
-                    ..trial
-                });
+            let prior = prior_weights(s);
+            let c = peaks(sc, g, cell, tau, prior, 1)[0];
+            if !wide[i] && on_border(g, c) {
+                refused[i] = Some("border");
                 continue;
             }
-            let (dtb, db) = g.motion(best, cell);
-            let sb = scores[best];
-            // Second moments about the best, in (dx, dy, dθ).
-            let mut wsum = 0.0f64;
-            let mut m = [[0.0f64; 3]; 3];
-            for (c, &v) in scores.iter().enumerate() {
-                let w = (((v - sb) / tau) as f64).exp();
-                if w < 1e-6 {
-                    continue;
-                }
-                let (dt, d) = g.motion(c, cell);
-                let e = [
-                    (d[0] - db[0]) as f64,
-                    (d[1] - db[1]) as f64,
-                    (dt - dtb) as f64,
-                ];
-                wsum += w;
-                for r in 0..3 {
-                    for q in 0..3 {
-                        m[r][q] += w * e[r] * e[q];
-                    }
-                }
+            let (dt, d) = g.motion(c, cell);
+            let pose = candidate_pose(x, g.pivot_mm, dt, d);
+            let value = sc[c] / tau - prior_penalty(s, pose);
+            if best[i].is_none_or(|b| value > b.0) {
+                let cov =
+                    decimated_cov[i].unwrap_or_else(|| pose_covariance(x, g, cell, sc, c, tau));
+                best[i] = Some((value, pose, cov));
             }
-            let c2 = (cell * cell) as f64 / 12.0;
-            let t2 = (g.theta_step_rad * g.theta_step_rad) as f64 / 12.0;
-            let mut cov_p: Mat3 = std::array::from_fn(|r| std::array::from_fn(|q| m[r][q] / wsum));
-            cov_p[0][0] += c2;
-            cov_p[1][1] += c2;
-            cov_p[2][2] += t2;
-            let t1 = candidate_pose(s.x0, g.pivot_mm, dtb, db);
-            // Covariance of the pose: t = R(dθ)(t0 − c) + c + d.
-            let (sn, cs) = (dtb as f64).sin_cos();
-            let (vx, vy) = (s.x0.x - g.pivot_mm[0] as f64, s.x0.y - g.pivot_mm[1] as f64);
-            let jac = [
-                [1.0, 0.0, -sn * vx - cs * vy],
-                [0.0, 1.0, cs * vx - sn * vy],
-                [0.0, 0.0, 1.0],
-            ];
-            let cov = congruence(&jac, &cov_p);
-            let pts = transform_points(&windows[s.k].points, t1);
+        }
+
+        // Level 2: fine grids around the coarse best.
+        let mut fine_jobs = Vec::new();
+        let mut stage = Vec::new();
+        for (i, b) in best.iter().enumerate() {
+            let Some((_, x, cov)) = *b else { continue };
+            if refused[i].is_some() {
+                continue;
+            }
+            let pts = transform_points(&windows[searches[i].k].points, x);
             let pivot = pivot_of(&pts);
             fine_jobs.push(ScoreJob {
-                field: 0,
+                field: stage.len(),
                 points: pts,
                 grid: CandidateGrid {
                     pivot_mm: pivot,
@@ -772,41 +847,50 @@ impl<'s> PoseRefiner<'s> {
                     theta_step_rad: p.search.fine_step_deg.to_radians(),
                 },
             });
-            stage.push((si, t1, cov, trial));
+            stage.push((i, x, cov));
         }
         let t_f = Instant::now();
         let fine_fields: Vec<MatchField> = stage
             .par_iter()
             .zip(&fine_jobs)
-            .map(|(&(si, ..), job)| {
+            .map(|(&(i, ..), job)| {
                 map_field(
                     windows,
                     nodes,
-                    &searches[si].sources,
+                    &searches[i].sources,
                     &job.points,
                     p.fine.margin_mm,
                     &p.fine,
                 )
             })
             .collect();
-        for (k, job) in fine_jobs.iter_mut().enumerate() {
-            job.field = k;
-        }
         self.field_seconds += t_f.elapsed().as_secs_f64();
         let t2 = Instant::now();
         let fine_scores = self.scorer.score(&fine_fields, &fine_jobs)?;
         self.score_seconds += t2.elapsed().as_secs_f64();
-        for ((si, t1, cov, trial), (job, scores)) in
+        let mut out = vec![None; searches.len()];
+        for (i, r) in refused.iter().enumerate() {
+            if let Some(why) = r {
+                self.trials.push(MatchTrial {
+                    refused: Some(why),
+                    ..trial_of(&searches[i])
+                });
+            }
+        }
+        for ((i, t1, cov), (job, scores)) in
             stage.into_iter().zip(fine_jobs.iter().zip(&fine_scores))
         {
-            let (best, &sb) = scores
+            let (c, &sb) = scores
                 .iter()
                 .enumerate()
                 .fold(
                     (0, &f32::NEG_INFINITY),
                     |a, b| if b.1 > a.1 { b } else { a },
                 );
-            let trial = MatchTrial { score: sb, ..trial };
+            let trial = MatchTrial {
+                score: sb,
+                ..trial_of(&searches[i])
+            };
             if sb < p.min_score {
                 self.trials.push(MatchTrial {
                     refused: Some("score"),
@@ -814,20 +898,152 @@ impl<'s> PoseRefiner<'s> {
                 });
                 continue;
             }
-            let (dt, d) = job.grid.motion(best, p.fine.cell_mm);
+            let (dt, d) = job.grid.motion(c, p.fine.cell_mm);
             let x = candidate_pose(t1, job.grid.pivot_mm, dt, d);
             self.trials.push(MatchTrial {
                 accepted: Some((x, cov)),
                 ..trial
             });
-            out[si] = Some(MapMatch {
-                k: searches[si].k,
+            out[i] = Some(MapMatch {
+                k: searches[i].k,
                 x,
                 cov,
             });
         }
         Ok(out)
     }
+
+    /// A search grid of `pts` (in the field's frame) over ± `range_mm` in cells of
+    /// `cell_mm` and ± `range_deg` in steps of `step_deg`.
+    fn grid_job(
+        &self,
+        field: usize,
+        pts: &[MatchPoint],
+        range_mm: f64,
+        range_deg: f64,
+        cell_mm: f32,
+        step_deg: f32,
+    ) -> ScoreJob {
+        ScoreJob {
+            field,
+            points: pts.to_vec(),
+            grid: CandidateGrid {
+                pivot_mm: pivot_of(pts),
+                half_cells: (range_mm / f64::from(cell_mm)).ceil().max(1.0) as u32,
+                half_steps_theta: (range_deg / f64::from(step_deg)).ceil().max(1.0) as u32,
+                theta_step_rad: step_deg.to_radians(),
+            },
+        }
+    }
+}
+
+/// σ of the prior towards a search's starting pose: half its range, (mm, rad).
+fn prior_weights(s: &MapSearch) -> (f32, f32) {
+    (
+        (s.range_mm / 2.0) as f32,
+        (s.range_deg.to_radians() / 2.0) as f32,
+    )
+}
+
+/// The prior's penalty of `pose` for search `s` (½ Mahalanobis distance from the
+/// start).
+fn prior_penalty(s: &MapSearch, pose: Pose) -> f32 {
+    let (sx, st) = prior_weights(s);
+    let d2 = ((pose.x - s.x0.x).powi(2) + (pose.y - s.x0.y).powi(2)) as f32;
+    let dt = wrap_angle(pose.theta - s.x0.theta) as f32;
+    0.5 * (d2 / (sx * sx) + dt * dt / (st * st))
+}
+
+/// The `k` best candidates of a grid by score/τ less the prior's penalty, each more
+/// than one step in some direction from the better ones (best first).
+fn peaks(
+    scores: &[f32],
+    g: &CandidateGrid,
+    cell: f32,
+    tau: f32,
+    (sx, st): (f32, f32),
+    k: usize,
+) -> Vec<usize> {
+    let value = |c: usize| {
+        let (dt, d) = g.motion(c, cell);
+        scores[c] / tau - 0.5 * ((d[0] * d[0] + d[1] * d[1]) / (sx * sx) + dt * dt / (st * st))
+    };
+    let mut order: Vec<usize> = (0..scores.len()).collect();
+    order.sort_by(|&a, &b| value(b).total_cmp(&value(a)).then(a.cmp(&b)));
+    let mut out: Vec<usize> = Vec::new();
+    for c in order {
+        let (kc, yc, xc) = g.unpack(c);
+        let near = out.iter().any(|&o| {
+            let (ko, yo, xo) = g.unpack(o);
+            kc.abs_diff(ko) <= 1 && yc.abs_diff(yo) <= 1 && xc.abs_diff(xo) <= 1
+        });
+        if !near {
+            out.push(c);
+            if out.len() >= k.max(1) {
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// Whether candidate `c` lies on the grid's border (its true peak may lie outside).
+fn on_border(g: &CandidateGrid, c: usize) -> bool {
+    let (k, iy, ix) = g.unpack(c);
+    let edge = |i: usize, n: usize| i == 0 || i + 1 == n;
+    edge(k, g.thetas()) || edge(iy, g.side()) || edge(ix, g.side())
+}
+
+/// The covariance (world frame, x y θ) of the pose a grid's candidate `best` gives,
+/// from the second moments of the candidates about it weighted by
+/// exp((score − best)/τ) (Olson 2009), plus each step's own spread; `x0` is the pose
+/// the grid started from.
+fn pose_covariance(
+    x0: Pose,
+    g: &CandidateGrid,
+    cell: f32,
+    scores: &[f32],
+    best: usize,
+    tau: f32,
+) -> Mat3 {
+    let (dtb, db) = g.motion(best, cell);
+    let sb = scores[best];
+    let mut wsum = 0.0f64;
+    let mut m = [[0.0f64; 3]; 3];
+    for (c, &v) in scores.iter().enumerate() {
+        let w = (f64::from((v - sb) / tau)).exp();
+        if w < 1e-6 {
+            continue;
+        }
+        let (dt, d) = g.motion(c, cell);
+        let e = [
+            f64::from(d[0] - db[0]),
+            f64::from(d[1] - db[1]),
+            f64::from(dt - dtb),
+        ];
+        wsum += w;
+        for r in 0..3 {
+            for q in 0..3 {
+                m[r][q] += w * e[r] * e[q];
+            }
+        }
+    }
+    let mut cov_p: Mat3 = std::array::from_fn(|r| std::array::from_fn(|q| m[r][q] / wsum));
+    cov_p[0][0] += f64::from(cell * cell) / 12.0;
+    cov_p[1][1] += f64::from(cell * cell) / 12.0;
+    cov_p[2][2] += f64::from(g.theta_step_rad * g.theta_step_rad) / 12.0;
+    // The pose's translation is t = R(dθ)(t0 − c) + c + d.
+    let (sn, cs) = f64::from(dtb).sin_cos();
+    let (vx, vy) = (
+        x0.x - f64::from(g.pivot_mm[0]),
+        x0.y - f64::from(g.pivot_mm[1]),
+    );
+    let jac = [
+        [1.0, 0.0, -sn * vx - cs * vy],
+        [0.0, 1.0, cs * vx - sn * vy],
+        [0.0, 0.0, 1.0],
+    ];
+    congruence(&jac, &cov_p)
 }
 
 /// The field of the map of `sources` (windows at `nodes`) that `moving` (points in the
@@ -850,7 +1066,34 @@ fn map_field(
         [lo[0] - reach_mm, lo[1] - reach_mm],
         [hi[0] + reach_mm, hi[1] + reach_mm],
     );
-    let inside = |q: &[f32; 2]| q[0] >= lo[0] && q[0] <= hi[0] && q[1] >= lo[1] && q[1] <= hi[1];
+    // Only source points near some moving point can be reached: a mask of 16 mm
+    // cells round the moving points, grown by the reach.
+    const MASK_MM: f32 = 16.0;
+    let grow = (reach_mm / MASK_MM).ceil() as i64 + 1;
+    let mcols = (((hi[0] - lo[0]) / MASK_MM).ceil() as i64 + 1).max(1);
+    let mrows = (((hi[1] - lo[1]) / MASK_MM).ceil() as i64 + 1).max(1);
+    let mut mask = vec![false; (mcols * mrows) as usize];
+    let cell_of = |x: f32, y: f32| {
+        (
+            ((x - lo[0]) / MASK_MM).floor() as i64,
+            ((y - lo[1]) / MASK_MM).floor() as i64,
+        )
+    };
+    for q in moving {
+        let (cx, cy) = cell_of(q.x, q.y);
+        for r in (cy - grow).max(0)..=(cy + grow).min(mrows - 1) {
+            for c in (cx - grow).max(0)..=(cx + grow).min(mcols - 1) {
+                mask[(r * mcols + c) as usize] = true;
+            }
+        }
+    }
+    let inside = |q: &[f32; 2]| {
+        if !(q[0] >= lo[0] && q[0] <= hi[0] && q[1] >= lo[1] && q[1] <= hi[1]) {
+            return false;
+        }
+        let (c, r) = cell_of(q[0], q[1]);
+        c < mcols && r < mrows && mask[(r * mcols + c) as usize]
+    };
     let mut hits = Vec::new();
     let mut free = Vec::new();
     for &i in sources {
