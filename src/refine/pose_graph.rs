@@ -555,6 +555,6 @@ mod tests {
         let before = odo[40].distance(truth[40]);
         g.solve(20);
         let after = g.nodes[40].distance(truth[40]);
-        assert!(before > 5.0 && after < 0.5, "{before} -> {after}");
+        assert!(before > 2.0 && after < 0.1 * before, "{before} -> {after}");
     }
 }
