@@ -33,7 +33,9 @@ use crate::ism::SensorModel;
 use crate::pipeline::map_job::{
     write_outputs, MapJob, MapOptions, MapResult, RunInfo, SelectedStops,
 };
+use crate::pipeline::refinement::{needs_refinement, refine_log, Refinement};
 use crate::pipeline::{Backend, PoseSource};
+use crate::refine::{CpuScorer, RefineParams};
 use crate::robot::simulator::simulate;
 use crate::robot::IrModel;
 use crate::runlog::RunLog;
@@ -134,6 +136,8 @@ struct ReadyJob<'a> {
     log_bytes: Option<Vec<u8>>,
     world: Option<World>,
     variants: Vec<std::result::Result<ReadyVariant, String>>,
+    /// What refining the log's poses did, when a variant asked for refined poses.
+    refinement: Option<Refinement>,
     prepare_s: f64,
 }
 
@@ -364,6 +368,19 @@ impl BatchRunner {
         let log_path = log_file
             .clone()
             .unwrap_or_else(|| PathBuf::from("(simulated run)"));
+        // Refined poses once per job, for every variant that asks for them.
+        let wants_refined = spec
+            .variants
+            .iter()
+            .any(|v| matches!(v.args.pose_source(), Ok(PoseSource::Refined)));
+        let mut refinement = None;
+        let mut log = log;
+        if wants_refined && needs_refinement(&log) {
+            let (l, r) = refine_log(&log, &log_path, RefineParams::default(), &mut CpuScorer)
+                .map_err(|e| e.to_string())?;
+            log = l;
+            refinement = Some(r);
+        }
         let variants = spec
             .variants
             .iter()
@@ -381,7 +398,7 @@ impl BatchRunner {
                     options, selected, ..
                 } = v
                     .args
-                    .plan_log(world.as_ref(), &log, &log_path, model.radius_mm())
+                    .plan_log(world.as_ref(), &log, &log_path, model.radius_mm(), None)
                     .map_err(|e| e.to_string())?;
                 v.args
                     .check_memory(&options, world.is_some(), 0)
@@ -401,6 +418,7 @@ impl BatchRunner {
             log_bytes,
             world,
             variants,
+            refinement,
             prepare_s: t0.elapsed().as_secs_f64(),
         })
     }
@@ -763,6 +781,10 @@ fn write_variant(
         model_source: spec.args.model_source(),
         log_file: job.log_file.as_deref(),
         log_bytes: job.log_bytes.as_deref(),
+        refinement: job
+            .refinement
+            .as_ref()
+            .filter(|_| v.options.poses == PoseSource::Refined),
     };
     let dir = out.join(&job.spec.id).join(&spec.label);
     write_outputs(&dir, &results, &info, job.world.as_ref())?;
@@ -831,13 +853,7 @@ fn facts(
             PriorMode::None => "none".into(),
         },
     );
-    put(
-        "poses",
-        match o.poses {
-            PoseSource::Odometry => "odometry".into(),
-            PoseSource::Truth => "truth".into(),
-        },
-    );
+    put("poses", o.poses.name().into());
     put("cell_mm", json_f32(o.cell_mm));
     put("size", json!([o.cols, o.rows]));
     put(

@@ -63,12 +63,20 @@ pub fn map_log_bytes(
 ) -> Result<()> {
     let model = m.load_model()?;
     let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
+    let mut scorer = backend.scorer()?;
+    let plan = m.plan_log(world, log, log_path, model.radius_mm(), Some(&mut *scorer))?;
+    if let Some(r) = plan.refinement() {
+        eprintln!("gridfuse: {}", r.summary_line());
+    }
     let LogPlan {
         options,
         selected,
         extent,
         outside,
-    } = m.plan_log(world, log, log_path, model.radius_mm())?;
+        ..
+    } = &plan;
+    let (options, selected, extent, outside) = (options.clone(), selected, extent, outside);
+    let log = plan.log(log);
     if outside.outside > 0 {
         eprintln!("gridfuse: warning: {}", outside.describe(&extent));
     }
@@ -111,6 +119,7 @@ pub fn map_log_bytes(
         backend: backend.describe_for(&model),
         options: &options,
         model_source: m.model_source(),
+        refinement: plan.refinement(),
     };
     let t2 = std::time::Instant::now();
     write_outputs(out, &results, &info, world)?;

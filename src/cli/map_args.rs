@@ -11,9 +11,11 @@ use crate::ism::{IsmKind, SensorModel};
 use crate::limits::{self, MemoryArg};
 use crate::pipeline::extent::{MapExtent, MapGrid, StopsOutside, AUTO_MARGIN_MM};
 use crate::pipeline::map_job::{select_stops, SelectedStops};
+use crate::pipeline::refinement::{refine_if_needed, Refinement};
 use crate::pipeline::{
     BackendChoice, MapOptions, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy,
 };
+use crate::refine::Scorer;
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
@@ -56,8 +58,10 @@ pub struct MapArgs {
     /// Repeat rule: largest difference of an averaged reading, counts (plus 5 %).
     #[arg(long, default_value_t = RepeatRule::default().counts)]
     pub repeat_counts: f32,
-    /// Fuse at the odometric pose (what the robot knew) or the true pose.
-    #[arg(long, default_value = "odometry", value_parser = ["odometry", "truth"])]
+    /// Fuse at the odometric pose (what the robot knew), the pose refined from the
+    /// run's own readings (the log's `refined_pose`, computed when absent;
+    /// docs/poses.md), or the true pose (simulated runs).
+    #[arg(long, default_value = "odometry", value_parser = ["odometry", "refined", "truth"])]
     pub poses: String,
     /// gpu, cpu (all cores), cpu-ref (the single-threaded reference), or auto (the GPU
     /// when an adapter exists, else the CPU with a notice).
@@ -244,17 +248,20 @@ impl MapArgs {
             } else {
                 SaturationPolicy::Skip
             },
-            poses: if self.poses == "truth" {
-                PoseSource::Truth
-            } else {
-                PoseSource::Odometry
-            },
+            poses: self.pose_source()?,
             repeats,
             cell_mm: self.cell_mm,
             cols: grid.cols,
             rows: grid.rows,
             origin_mm: grid.origin_mm,
         })
+    }
+
+    /// `--poses` as a [`PoseSource`].
+    pub fn pose_source(&self) -> Result<PoseSource> {
+        self.poses
+            .parse()
+            .map_err(|e: String| Error::Usage(format!("--poses: {e}")))
     }
 
     /// Whether the map's extent follows the run: no world, no --size, no --extent-mm.
@@ -361,14 +368,24 @@ impl MapArgs {
     /// `log` resolved for mapping as `map`, `fuse`, `batch` and `serve` all do it: the
     /// options ([`MapArgs::options_for_log`]), the stops to fuse, the part of the world
     /// the map covers and the stops outside it. A log with nothing to fuse, or none of
-    /// whose fused stops lies on the map, is an error naming `log_path`.
+    /// whose fused stops lies on the map, is an error naming `log_path`. With
+    /// `--poses refined` and a log without refined poses, the poses are refined first
+    /// (with `scorer`, the CPU when `None`); the refined log is in [`LogPlan::refined`].
     pub fn plan_log(
         &self,
         world: Option<&World>,
         log: &RunLog,
         log_path: &Path,
         radius_mm: f32,
+        scorer: Option<&mut dyn Scorer>,
     ) -> Result<LogPlan> {
+        // The options first: a bad one is refused before the refinement's seconds.
+        self.options(world)?;
+        if log.stops.is_empty() {
+            check_fusable(log, &SelectedStops::default(), log_path)?;
+        }
+        let refined = refine_if_needed(log, log_path, self.pose_source()?, scorer)?;
+        let log = refined.as_ref().map_or(log, |(l, _)| l);
         let options = self.options_for_log(world, log, log_path, radius_mm)?;
         let selected = select_stops(log, &options.stop_policy(), log_path)?;
         check_fusable(log, &selected, log_path)?;
@@ -393,6 +410,7 @@ impl MapArgs {
             selected,
             extent,
             outside,
+            refined,
         })
     }
 }
@@ -408,6 +426,21 @@ pub struct LogPlan {
     pub extent: MapExtent,
     /// The fused stops outside the map (some, never all).
     pub outside: StopsOutside,
+    /// With `--poses refined` on a log without refined poses: the log with them, and
+    /// what the refinement did.
+    pub refined: Option<(RunLog, Refinement)>,
+}
+
+impl LogPlan {
+    /// The log the stops were selected from: the refined one when there is one.
+    pub fn log<'a>(&'a self, read: &'a RunLog) -> &'a RunLog {
+        self.refined.as_ref().map_or(read, |(l, _)| l)
+    }
+
+    /// What the refinement did, when it ran.
+    pub fn refinement(&self) -> Option<&Refinement> {
+        self.refined.as_ref().map(|(_, r)| r)
+    }
 }
 
 /// Refuses a log with no stops, or none left to fuse after the selection.

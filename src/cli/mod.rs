@@ -14,6 +14,7 @@ pub mod ism_eval;
 pub mod local_maps;
 pub mod map;
 pub mod map_args;
+pub mod refine;
 #[cfg(feature = "serve")]
 pub mod serve;
 pub mod simulate;
@@ -40,6 +41,9 @@ pub enum Command {
     Batch(batch::Args),
     /// Join the summaries of a sharded batch's shards.
     BatchMerge(batch_merge::Args),
+    /// Refine a run's poses from its own readings (no true poses needed); writes the
+    /// log with `refined_pose` per stop (docs/poses.md).
+    Refine(refine::Args),
     /// Explore a world and record a run log (JSON Lines).
     Simulate(simulate::Args),
     /// Render a world's ground truth as a PNG.
@@ -121,6 +125,7 @@ pub fn main() -> i32 {
         Command::BatchMerge(a) => batch_merge::run(a),
         Command::Map(a) => map::run(a),
         Command::Fuse(a) => fuse::run(a),
+        Command::Refine(a) => refine::run(a),
         Command::Simulate(a) => simulate::run(a),
         Command::WorldPng(a) => world_png::run(a),
         Command::WorldGen(a) => world_gen::run(a),

@@ -332,10 +332,7 @@ pub fn run_suite(
         seed: cfg.seed,
         stops: cfg.stops,
         cell_mm: cfg.cell_mm,
-        poses: match cfg.poses {
-            PoseSource::Odometry => "odometry".into(),
-            PoseSource::Truth => "truth".into(),
-        },
+        poses: cfg.poses.name().into(),
         backend: backend.describe(),
         worlds: results,
     })

@@ -142,6 +142,16 @@ impl Backend {
         }
     }
 
+    /// Where this backend scores the pose refiner's candidates: the GPU kernel on the
+    /// GPU backend, the CPU otherwise.
+    pub fn scorer(&self) -> Result<Box<dyn crate::refine::Scorer>> {
+        match self {
+            #[cfg(feature = "gpu")]
+            Backend::Gpu(m) => Ok(Box::new(crate::gpu::GpuScorer::new(m.context())?)),
+            _ => Ok(Box::new(crate::refine::CpuScorer)),
+        }
+    }
+
     /// A short name for messages.
     pub fn describe(&self) -> String {
         match self {

@@ -14,6 +14,7 @@ use crate::output::{
     figure, write_map_png, write_npy_f32, write_ros_map, AtomicDir, GreyImage, Panel, Table,
 };
 use crate::pipeline::backend::Backend;
+use crate::pipeline::refinement::{PathError, Refinement};
 pub use crate::pipeline::stop_selection::{
     select_stops, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, SelectedStops, StopPolicy,
 };
@@ -250,6 +251,8 @@ pub struct RunInfo<'a> {
     /// The bytes the log was read from (what `log_file` held when read: a pipe or
     /// standard input cannot be read twice); copied instead of re-reading `log_file`.
     pub log_bytes: Option<&'a [u8]>,
+    /// What the pose refinement did, when it ran for this map (`--poses refined`).
+    pub refinement: Option<&'a Refinement>,
 }
 
 /// An f32 as the JSON number it prints as (`0.2`, not `0.20000000298023224`).
@@ -275,7 +278,7 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
         "prior": match r.prior { PriorMode::Model => "model", PriorMode::None => "none" },
         "backend": info.backend,
         "model": info.model_source,
-        "poses": match o.poses { PoseSource::Odometry => "odometry", PoseSource::Truth => "truth" },
+        "poses": o.poses.name(),
         "cell_mm": f(o.cell_mm),
         "size": [o.cols, o.rows],
         "origin_mm": o.origin_mm.map(f),
@@ -296,6 +299,14 @@ fn metrics_json(r: &MapResult, info: &RunInfo) -> Value {
     if let Some((mm, deg)) = mean_pose_error(info.log) {
         v["mean_pose_error_mm"] = json!(mm);
         v["mean_heading_error_deg"] = json!(deg);
+    }
+    if let Some(e) = PathError::of(info.log, o.poses) {
+        v["path_error_rmse_mm"] = json!(e.rmse_mm);
+        v["path_error_mean_mm"] = json!(e.mean_mm);
+        v["path_heading_error_deg"] = json!(e.mean_heading_deg);
+    }
+    if let Some(r) = info.refinement {
+        v["refinement"] = serde_json::to_value(r).expect("JSON of plain values");
     }
     if let Some(m) = &r.metrics {
         if let (Value::Object(dst), Ok(Value::Object(src))) = (&mut v, serde_json::to_value(m)) {

@@ -28,6 +28,43 @@ pub enum PoseSource {
     Odometry,
     /// The simulator's true pose (`true_pose`), to separate mapping from localisation.
     Truth,
+    /// The pose refined from the run's own readings (`refined_pose`, written by
+    /// `gridfuse refine` or computed on the fly by the mapping commands; docs/poses.md).
+    Refined,
+}
+
+impl PoseSource {
+    /// The option value: `odometry`, `truth` or `refined`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PoseSource::Odometry => "odometry",
+            PoseSource::Truth => "truth",
+            PoseSource::Refined => "refined",
+        }
+    }
+
+    /// The pose a stop is fused at, when the stop has it.
+    pub fn pose_of(self, s: &crate::runlog::LogStop) -> Option<crate::robot::Pose> {
+        match self {
+            PoseSource::Odometry => Some(s.odom_pose),
+            PoseSource::Truth => s.true_pose,
+            PoseSource::Refined => s.refined_pose,
+        }
+    }
+}
+
+impl std::str::FromStr for PoseSource {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        match s {
+            "odometry" => Ok(PoseSource::Odometry),
+            "truth" => Ok(PoseSource::Truth),
+            "refined" => Ok(PoseSource::Refined),
+            o => Err(format!(
+                "unknown pose source {o:?} (odometry, truth, refined)"
+            )),
+        }
+    }
 }
 
 /// What to do with a stop where a sensor's averaged reading is saturated (1023).
@@ -141,7 +178,7 @@ impl FusedIndex {
 }
 
 /// The stops of a log, ready to fuse, and what was skipped.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct SelectedStops {
     /// The stops to fuse, in log order.
     pub stops: Vec<MapStop>,
@@ -165,7 +202,8 @@ pub struct StopPolicy {
 }
 
 /// Picks the pose, applies the saturation policy, then the repeat rule. `--poses truth`
-/// needs every stop to have a true pose (an error naming the stop otherwise).
+/// needs every stop to have a true pose, `--poses refined` a refined one (an error
+/// naming the stop otherwise; [`crate::pipeline::refinement`] fills them in).
 pub fn select_stops(log: &RunLog, policy: &StopPolicy, log_path: &Path) -> Result<SelectedStops> {
     let mut out = Vec::with_capacity(log.stops.len());
     let mut skipped_saturated = 0;
@@ -181,15 +219,20 @@ pub fn select_stops(log: &RunLog, policy: &StopPolicy, log_path: &Path) -> Resul
             skipped_saturated += 1;
             continue;
         }
-        let pose = match policy.poses {
-            PoseSource::Odometry => s.odom_pose,
-            PoseSource::Truth => s.true_pose.ok_or_else(|| {
-                Error::invalid(
-                    log_path,
-                    format!("stop {} has no true_pose, needed by --poses truth", s.stop),
-                )
-            })?,
-        };
+        let pose = policy.poses.pose_of(s).ok_or_else(|| {
+            let field = match policy.poses {
+                PoseSource::Refined => "refined_pose",
+                _ => "true_pose",
+            };
+            Error::invalid(
+                log_path,
+                format!(
+                    "stop {} has no {field}, needed by --poses {}",
+                    s.stop,
+                    policy.poses.name()
+                ),
+            )
+        })?;
         let stop = MapStop {
             x_mm: pose.x as f32,
             y_mm: pose.y as f32,

@@ -246,6 +246,7 @@ pub fn simulate(world: &World, ir: &IrModel, cfg: &SimConfig) -> (RunLog, SimSum
             stop,
             odom_pose: est,
             true_pose: Some(truth),
+            refined_pose: None,
             readings,
             sensors,
             calibrated,

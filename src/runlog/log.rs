@@ -3,7 +3,7 @@
 //! Line 1: `{"format": "gridfuse-log/1", "length_unit": "mm", "angle_unit": "deg", "world": …, …}`
 //! (only `format` is required; units default to mm and degrees).
 //! Then one line per stop: `{"stop": i, "odom_pose": [x_mm, y_mm, θ_deg], "true_pose":
-//! [...] (optional), "readings": [[8 ints] × n], "sensors": [8 averaged], "calibrated": bool, …}`.
+//! [...] (optional), "refined_pose": [...] (optional, `gridfuse refine`), "readings": [[8 ints] × n], "sensors": [8 averaged], "calibrated": bool, …}`.
 //! Unknown fields are ignored; a missing or bad required field is an error naming the line.
 
 use std::io::{BufRead, BufReader, Read, Write};
@@ -59,6 +59,9 @@ pub struct LogStop {
     pub odom_pose: Pose,
     /// The true pose, when known (simulation).
     pub true_pose: Option<Pose>,
+    /// The pose estimated again from the run's own readings (`gridfuse refine`), when
+    /// the log carries one. Never needs `true_pose`.
+    pub refined_pose: Option<Pose>,
     /// The raw readings, `n × 8`, each 0..1023.
     pub readings: Vec<[u16; N_SENSORS]>,
     /// The per-sensor averages of `readings` (what the mapper uses).
@@ -223,6 +226,9 @@ impl LogStop {
         m.insert("odom_pose".into(), pose_json(self.odom_pose, units));
         if let Some(t) = self.true_pose {
             m.insert("true_pose".into(), pose_json(t, units));
+        }
+        if let Some(r) = self.refined_pose {
+            m.insert("refined_pose".into(), pose_json(r, units));
         }
         m.insert(
             "readings".into(),
@@ -453,6 +459,10 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
         None | Some(Value::Null) => None,
         Some(v) => Some(pose("true_pose", v)?),
     };
+    let refined_pose = match obj.get("refined_pose") {
+        None | Some(Value::Null) => None,
+        Some(v) => Some(pose("refined_pose", v)?),
+    };
     let reading = |field: &str, x: &Value| -> Result<f64> {
         let r = x
             .as_f64()
@@ -541,6 +551,7 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
         stop,
         odom_pose,
         true_pose,
+        refined_pose,
         readings,
         sensors,
         calibrated,

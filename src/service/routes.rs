@@ -452,7 +452,7 @@ async fn request_map(
         let model = args
             .load_model()
             .map_err(|e| bad(format!("options: {e}")))?;
-        plan(&run.log, &args, &model, s2.config.max_cells)
+        plan(&run.log, &args, &model, s2.config.max_cells, false)
             .map(|_| ())
             .map_err(|e| bad(as_keys(&e.to_string())))
     })

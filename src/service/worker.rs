@@ -17,7 +17,8 @@ use crate::fusion::{FuseGroup, FusionParams, GlobalMap};
 use crate::ism::SensorModel;
 use crate::limits::{self, MemoryBudget};
 use crate::pipeline::map_job::{write_outputs, RunInfo, SelectedStops};
-use crate::pipeline::{Backend, MapJob, MapOptions};
+use crate::pipeline::refinement::Refinement;
+use crate::pipeline::{Backend, MapJob, MapOptions, PoseSource};
 use crate::runlog::RunLog;
 use crate::service::jobs::{JobState, MapRecord};
 use crate::service::run_cache::CachedRun;
@@ -57,16 +58,39 @@ pub struct Plan {
     pub options: MapOptions,
     /// The stops to fuse.
     pub selected: SelectedStops,
+    /// With `poses: refined`: the run with its refined poses, and what the refinement
+    /// did.
+    pub refined: Option<(RunLog, Refinement)>,
 }
 
 /// Resolves `args` against a run as `gridfuse fuse` does, refusing maps of more than
-/// `max_cells` cells and maps that no fused stop lies on.
-pub fn plan(log: &RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -> Result<Plan> {
+/// `max_cells` cells and maps that no fused stop lies on. With `refine` false (the
+/// check made while a client waits), `poses: refined` is planned on the odometric
+/// poses, which the refined ones stay near; the worker plans again with `refine`.
+pub fn plan(
+    log: &RunLog,
+    args: &MapArgs,
+    model: &SensorModel,
+    max_cells: u64,
+    refine: bool,
+) -> Result<Plan> {
     let path = Path::new(RUN_NAME);
     let world = header_world(log)?;
+    let quick;
+    let args = if !refine && args.pose_source()? == PoseSource::Refined {
+        let mut a = args.clone();
+        a.poses = PoseSource::Odometry.name().into();
+        quick = a;
+        &quick
+    } else {
+        args
+    };
     let LogPlan {
-        options, selected, ..
-    } = args.plan_log(world.as_ref(), log, path, model.radius_mm())?;
+        options,
+        selected,
+        refined,
+        ..
+    } = args.plan_log(world.as_ref(), log, path, model.radius_mm(), None)?;
     let cells = options.cols as u64 * options.rows as u64;
     if cells > max_cells {
         return Err(Error::Usage(format!(
@@ -79,6 +103,7 @@ pub fn plan(log: &RunLog, args: &MapArgs, model: &SensorModel, max_cells: u64) -
         world,
         options,
         selected,
+        refined,
     })
 }
 
@@ -159,7 +184,7 @@ impl Worker {
         let args = crate::service::options::MapRequest::from_normalised(&job.options)?;
         let (model, model_key) = self.model(&args)?;
         let run = service.run(&job.run)?;
-        let plan = plan(&run.log, &args, &model, service.config.max_cells)?;
+        let plan = plan(&run.log, &args, &model, service.config.max_cells, true)?;
         let o = &plan.options;
         let params = o
             .variants
@@ -369,7 +394,8 @@ fn finish_job(
     };
     let results = map_job.finish(&p.selected.stops, maps)?;
     let info = RunInfo {
-        log: &r.run.log,
+        log: p.refined.as_ref().map_or(&r.run.log, |(l, _)| l),
+        refinement: p.refined.as_ref().map(|(_, x)| x),
         selected: &p.selected,
         backend: backend.to_string(),
         options: o,
