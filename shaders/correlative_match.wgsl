@@ -11,7 +11,7 @@
 // on Mesa's llvmpipe this ran 42 M look-ups/s against 30 M for turning the points in
 // the kernel (shared memory, barriers) and 20 M for turning them per candidate.
 
-struct MatchSearch {
+struct GpuMatchSearch {
     // Lower-left corner of field cell (0, 0), mm.
     origin_mm: vec2<f32>,
     // Rotation pivot, mm.
@@ -37,7 +37,7 @@ struct MatchSearch {
     _pad: u32,
 }
 
-@group(0) @binding(0) var<storage, read> searches: array<MatchSearch>;
+@group(0) @binding(0) var<storage, read> searches: array<GpuMatchSearch>;
 // (occ, free) per cell, every search's field one after another.
 @group(0) @binding(1) var<storage, read> fields: array<vec2<f32>>;
 // (a, b) per point.

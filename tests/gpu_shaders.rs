@@ -4,8 +4,8 @@
 use std::mem::{offset_of, size_of};
 
 use gridfuse::gpu::layout::{
-    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuDispatch, GpuStop, Kernel,
-    SHARED_SOURCES,
+    kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuDispatch, GpuMatchSearch,
+    GpuStop, Kernel, SHARED_SOURCES,
 };
 
 /// Parses and validates one kernel; on failure, an error naming file and line.
@@ -147,7 +147,37 @@ fn rust_layouts() -> Vec<RustLayout> {
                 ("_pad", offset_of!(EvalPoint, _pad)),
             ],
         },
+        RustLayout {
+            wgsl_name: "GpuMatchSearch",
+            size: size_of::<GpuMatchSearch>(),
+            members: vec![
+                ("origin_mm", offset_of!(GpuMatchSearch, origin_mm)),
+                ("pivot_mm", offset_of!(GpuMatchSearch, pivot_mm)),
+                ("cell_mm", offset_of!(GpuMatchSearch, cell_mm)),
+                ("cols", offset_of!(GpuMatchSearch, cols)),
+                ("rows", offset_of!(GpuMatchSearch, rows)),
+                ("field_offset", offset_of!(GpuMatchSearch, field_offset)),
+                ("weight_offset", offset_of!(GpuMatchSearch, weight_offset)),
+                ("n_points", offset_of!(GpuMatchSearch, n_points)),
+                ("cell_offset", offset_of!(GpuMatchSearch, cell_offset)),
+                ("n_rot", offset_of!(GpuMatchSearch, n_rot)),
+                ("half_cells", offset_of!(GpuMatchSearch, half_cells)),
+                ("side", offset_of!(GpuMatchSearch, side)),
+                ("out_offset", offset_of!(GpuMatchSearch, out_offset)),
+                ("_pad", offset_of!(GpuMatchSearch, _pad)),
+            ],
+        },
     ]
+}
+
+/// The structs a kernel shares with Rust: the mapping kernels share the fusion
+/// structs (from the shared sources), the matching kernel its search record.
+fn layouts_of(k: Kernel) -> Vec<RustLayout> {
+    let matching = k == Kernel::CorrelativeMatch;
+    rust_layouts()
+        .into_iter()
+        .filter(|l| (l.wgsl_name == "GpuMatchSearch") == matching)
+        .collect()
 }
 
 #[test]
@@ -155,7 +185,7 @@ fn struct_layouts_match_rust() {
     let mut errors = Vec::new();
     for k in Kernel::ALL {
         let module = check_kernel(k).expect("valid kernel");
-        for want in rust_layouts() {
+        for want in layouts_of(k) {
             let Some((_, ty)) = module
                 .types
                 .iter()

@@ -80,6 +80,10 @@ pub struct Args {
     pub verbose: bool,
     #[command(flatten)]
     pub quiet: crate::cli::common::QuietArg,
+    /// Skip the pose-refinement benchmark (a simulated four_boxes run of --stops stops
+    /// without pose correction, refined on the CPU and on the GPU).
+    #[arg(long)]
+    pub no_refine: bool,
     /// Fail when no GPU adapter exists (default: benchmark the CPU paths alone, GPU fields null).
     #[arg(long)]
     pub require_gpu: bool,
@@ -93,6 +97,105 @@ pub struct Args {
 const BENCH_BYTES_PER_CELL_PER_MAP: u64 = 32;
 /// Bytes per map cell the benchmark holds once: the template and the comparison.
 const BENCH_BYTES_PER_CELL: u64 = 16;
+
+/// The refinement benchmark's result: one simulated run refined on each path.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RefineBench {
+    /// Stops in the run.
+    pub stops: usize,
+    /// The run's seed (built-in four_boxes, UMBmark-corrected odometry, no periodic
+    /// correction).
+    pub seed: u64,
+    /// Seconds on the CPU (all cores).
+    pub cpu_s: f64,
+    /// Of which building match fields, scoring candidates, aligning stops.
+    pub cpu_field_s: f64,
+    /// See `cpu_field_s`.
+    pub cpu_score_s: f64,
+    /// See `cpu_field_s`.
+    pub cpu_align_s: f64,
+    /// Seconds with the GPU scorer (after a warm-up), when an adapter exists.
+    pub gpu_s: Option<f64>,
+    /// Of which scoring candidates on the GPU.
+    pub gpu_score_s: Option<f64>,
+    /// Largest distance between a stop's CPU and GPU refined positions, mm.
+    pub max_cpu_gpu_mm: Option<f64>,
+    /// Path error (RMSE, mm) of the odometry and of the CPU-refined poses.
+    pub odometry_rmse_mm: f64,
+    /// See `odometry_rmse_mm`.
+    pub refined_rmse_mm: f64,
+}
+
+impl RefineBench {
+    fn line(&self) -> String {
+        let mut s = format!(
+            "refine {} stops (four_boxes seed {}, no pose correction): CPU {:.2} s (fields {:.2}, scores {:.2}, alignment {:.2})",
+            self.stops, self.seed, self.cpu_s, self.cpu_field_s, self.cpu_score_s, self.cpu_align_s
+        );
+        if let (Some(g), Some(gs), Some(d)) = (self.gpu_s, self.gpu_score_s, self.max_cpu_gpu_mm) {
+            s += &format!("; GPU {g:.2} s (scores {gs:.2}); CPU vs GPU poses within {d:.2} mm");
+        }
+        s += &format!(
+            "; path error {:.1} -> {:.1} mm RMSE",
+            self.odometry_rmse_mm, self.refined_rmse_mm
+        );
+        s
+    }
+}
+
+/// Simulates four_boxes (`stops`, `seed`, no periodic pose correction) and refines the
+/// run on the CPU and, given a context, with the GPU scorer (warmed up first).
+pub fn bench_refinement(stops: usize, seed: u64, gpu: Option<&GpuContext>) -> Result<RefineBench> {
+    use crate::pipeline::refinement::refine_log;
+    use crate::refine::{CpuScorer, RefineParams};
+    let world = crate::world::World::builtin("four_boxes")?;
+    let cfg = crate::robot::simulator::SimConfig {
+        stops,
+        seed,
+        recalibration: None,
+        ..Default::default()
+    }
+    .with_umbmark()?;
+    let (log, _) =
+        crate::robot::simulator::simulate(&world, &crate::robot::IrModel::default(), &cfg);
+    let path = std::path::Path::new("(bench run)");
+    let (cpu_log, cpu) = refine_log(&log, path, RefineParams::default(), &mut CpuScorer)?;
+    let mut out = RefineBench {
+        stops,
+        seed,
+        cpu_s: cpu.report.seconds,
+        cpu_field_s: cpu.report.field_seconds,
+        cpu_score_s: cpu.report.score_seconds,
+        cpu_align_s: cpu.report.align_seconds,
+        gpu_s: None,
+        gpu_score_s: None,
+        max_cpu_gpu_mm: None,
+        odometry_rmse_mm: cpu.odometry_error.map_or(f64::NAN, |e| e.rmse_mm),
+        refined_rmse_mm: cpu.refined_error.map_or(f64::NAN, |e| e.rmse_mm),
+    };
+    if let Some(ctx) = gpu {
+        let mut scorer = crate::gpu::GpuScorer::new(ctx)?;
+        // Warm-up: the driver compiles the kernel, the buffers grow.
+        let warm_n = log.stops.len().min(120);
+        let warm = crate::runlog::RunLog {
+            header: log.header.clone(),
+            stops: log.stops[..warm_n].to_vec(),
+        };
+        refine_log(&warm, path, RefineParams::default(), &mut scorer)?;
+        let (gpu_log, g) = refine_log(&log, path, RefineParams::default(), &mut scorer)?;
+        out.gpu_s = Some(g.report.seconds);
+        out.gpu_score_s = Some(g.report.score_seconds);
+        out.max_cpu_gpu_mm = Some(
+            cpu_log
+                .stops
+                .iter()
+                .zip(&gpu_log.stops)
+                .filter_map(|(a, b)| Some(a.refined_pose?.distance(b.refined_pose?)))
+                .fold(0.0, f64::max),
+        );
+    }
+    Ok(out)
+}
 
 /// Parses `COLSxROWS` (e.g. `800x800`) into positive cell counts.
 pub fn parse_size(s: &str) -> std::result::Result<(usize, usize), String> {
@@ -406,8 +509,10 @@ pub fn run(a: Args) -> Result<()> {
         .all(|(x, y)| x.sum == y.sum);
 
     // Then the GPU, when an adapter exists (`--require-gpu` makes its absence an error).
+    let mut gpu_ctx = None;
     let gpu = match GpuContext::new(a.verbose) {
         Ok(ctx) => {
+            gpu_ctx = Some(ctx.clone());
             let adapter = ctx.adapter_description();
             let mut gpu = GpuMapper::new(&ctx)?;
             if let Some(mb) = a.max_gpu_mb {
@@ -593,6 +698,11 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
     say!("{tail}");
+    if !a.no_refine {
+        let r = bench_refinement(a.stops, a.seed, gpu.as_ref().and(gpu_ctx.as_ref()))?;
+        say!("{}", r.line());
+        j["refine"] = serde_json::to_value(&r).expect("JSON of plain values");
+    }
     if a.json {
         println!("{j}");
     }

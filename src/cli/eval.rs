@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use clap::Args as ClapArgs;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use crate::eval::report::{aggregate, summary_table, world_table, Floor};
+use crate::eval::report::{aggregate, poses_table, summary_table, world_table, Floor};
 use crate::eval::suite::{run_suite, SuiteConfig, SuiteModel, SuiteWorld};
 use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::fusion::FusionRule;
@@ -41,9 +41,15 @@ pub struct Args {
     /// Cell edge, mm.
     #[arg(long, default_value_t = crate::constants::MAP_CELL_MM)]
     pub cell_mm: f32,
-    /// Fuse at the odometric pose or the true pose.
-    #[arg(long, default_value = "odometry", value_parser = ["odometry", "truth"])]
+    /// Poses the maps are fused at: odometry, refined (from the run's own readings,
+    /// docs/poses.md), truth, or several comma-separated (e.g. odometry,refined,truth:
+    /// the same runs mapped at each, with a table side by side).
+    #[arg(long, default_value = "odometry")]
     pub poses: String,
+    /// The simulator's periodic pose correction (the paper's manual correction), mm of
+    /// weighted travel; 0: never, as on a real robot.
+    #[arg(long, default_value_t = crate::odometry::DEFAULT_RECALIBRATE_MM)]
+    pub recalibrate_mm: f64,
     /// Repeated stops: skip (default) or fuse (the paper's rule).
     #[arg(long, default_value = "skip", value_parser = ["skip", "fuse"])]
     pub repeats: String,
@@ -159,17 +165,29 @@ pub fn run(a: Args) -> Result<()> {
             a.cell_mm
         )));
     }
+    let sources = a
+        .poses
+        .split(',')
+        .map(|p| {
+            p.trim()
+                .parse::<PoseSource>()
+                .map_err(|e| Error::Usage(format!("--poses: {e}")))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    if !(a.recalibrate_mm.is_finite() && a.recalibrate_mm >= 0.0) {
+        return Err(Error::Usage(format!(
+            "--recalibrate-mm must be >= 0, got {}",
+            a.recalibrate_mm
+        )));
+    }
     let worlds = suite_worlds(&a)?;
     let models = suite_models(&a)?;
     let cfg = SuiteConfig {
         seed: a.seed,
         stops: a.stops,
         cell_mm: a.cell_mm,
-        poses: if a.poses == "truth" {
-            PoseSource::Truth
-        } else {
-            PoseSource::Odometry
-        },
+        poses: sources[0],
+        recalibrate_mm: a.recalibrate_mm,
         repeats: if a.repeats == "fuse" {
             RepeatPolicy::Fuse
         } else {
@@ -192,13 +210,24 @@ pub fn run(a: Args) -> Result<()> {
         );
         pb
     };
-    let report = run_suite(&worlds, &models, &cfg, &mut backend, &|| bar.inc(1))?;
+    bar.set_length(2 * (worlds.len() * sources.len()) as u64);
+    let mut reports = Vec::new();
+    for &poses in &sources {
+        let cfg = SuiteConfig {
+            poses,
+            ..cfg.clone()
+        };
+        reports.push(run_suite(&worlds, &models, &cfg, &mut backend, &|| {
+            bar.inc(1)
+        })?);
+    }
     bar.finish_and_clear();
+    let report = &reports[0];
 
     let floor = Floor::default();
     let first = &models[0].name;
     let md = format!(
-        "Suite: {} worlds ({}), seed {}, {} stops, {} mm cells, {} poses, backend {}\n\n\
+        "Suite: {} worlds ({}), seed {}, {} stops, {} mm cells, periodic pose correction {}, {} poses, backend {}\n\n\
          Default mapping ({first}, bayes) per world:\n\n{}\n\
          Means over worlds, every model and rule (floor: accuracy ≥ all-free + {:.2} on every world, mean IoU ≥ {:.2}, no world below {:.2}, qualifying obstacles' recall ≥ {:.1}):\n\n{}",
         worlds.len(),
@@ -206,16 +235,30 @@ pub fn run(a: Args) -> Result<()> {
         a.seed,
         a.stops,
         a.cell_mm,
+        if a.recalibrate_mm > 0.0 { format!("every {} mm", a.recalibrate_mm) } else { "off".into() },
         report.poses,
         report.backend,
-        world_table(&report, first, "bayes"),
+        world_table(report, first, "bayes"),
         floor.accuracy_margin,
         floor.mean_iou,
         floor.min_iou,
         floor.min_recall,
-        summary_table(&report, &floor),
+        summary_table(report, &floor),
     );
-    let json = serde_json::to_string_pretty(&report).map_err(|e| Error::Usage(e.to_string()))?;
+    let md = if reports.len() > 1 {
+        format!(
+            "{md}\nThe same runs fused at each pose source ({first}, bayes; path error: RMSE of position / mean heading error against the true poses):\n\n{}",
+            poses_table(&reports, first, "bayes")
+        )
+    } else {
+        md
+    };
+    let json = if reports.len() > 1 {
+        serde_json::to_string_pretty(&serde_json::json!({ "by_poses": reports }))
+    } else {
+        serde_json::to_string_pretty(report)
+    }
+    .map_err(|e| Error::Usage(e.to_string()))?;
     if let Some(out) = &a.out {
         let dir = AtomicDir::create(out)?;
         crate::output::write_bytes(dir.join("eval.json"), format!("{json}\n").as_bytes())?;
@@ -227,7 +270,7 @@ pub fn run(a: Args) -> Result<()> {
     } else {
         print!("{md}");
     }
-    if a.check && !aggregate(&report, first, "bayes", &floor).meets_floor {
+    if a.check && !aggregate(report, first, "bayes", &floor).meets_floor {
         eprintln!("gridfuse: the default mapping misses the quality floor");
         std::process::exit(2);
     }

@@ -11,7 +11,7 @@ use crate::ism::{IsmKind, SensorModel};
 use crate::limits::{self, MemoryArg};
 use crate::pipeline::extent::{MapExtent, MapGrid, StopsOutside, AUTO_MARGIN_MM};
 use crate::pipeline::map_job::{select_stops, SelectedStops};
-use crate::pipeline::refinement::{refine_if_needed, Refinement};
+use crate::pipeline::refinement::{needs_refinement, refine_if_needed, Refinement};
 use crate::pipeline::{
     BackendChoice, MapOptions, PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy,
 };
@@ -345,7 +345,13 @@ impl MapArgs {
     ) -> Result<MapOptions> {
         let mut o = self.options(world)?;
         if self.follows_run(world) {
-            let selected = select_stops(log, &o.stop_policy(), log_path)?;
+            // Before refinement (sizing a job up front) the odometric poses stand in
+            // for the refined ones; [`MapArgs::plan_log`] fits the refined run.
+            let mut policy = o.stop_policy();
+            if policy.poses == PoseSource::Refined && needs_refinement(log) {
+                policy.poses = PoseSource::Odometry;
+            }
+            let selected = select_stops(log, &policy, log_path)?;
             check_fusable(log, &selected, log_path)?;
             let extent =
                 MapExtent::around_stops(&selected.stops, radius_mm).expect("stops checked above");

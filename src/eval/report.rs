@@ -210,3 +210,73 @@ pub fn summary_table(r: &SuiteReport, floor: &Floor) -> String {
     }
     s
 }
+
+/// Markdown: one row per world with the default mapping's IoU and the path error under
+/// each pose source of `reports` (the same worlds and runs, fused at different poses),
+/// and the means; the last columns compare each source's IoU with the true poses'.
+pub fn poses_table(reports: &[SuiteReport], model: &str, rule: &str) -> String {
+    let Some(first) = reports.first() else {
+        return String::new();
+    };
+    let mut head = String::from("| world |");
+    let mut rule_line = String::from("|---|");
+    for r in reports {
+        head.push_str(&format!(" IoU {} |", r.poses));
+        rule_line.push_str("---|");
+    }
+    for r in reports {
+        if r.poses != "truth" {
+            head.push_str(&format!(" path error {} mm / ° |", r.poses));
+            rule_line.push_str("---|");
+        }
+    }
+    let mut s = format!("{head}\n{rule_line}\n");
+    let iou = |r: &SuiteReport, wi: usize| -> Option<f64> {
+        r.worlds
+            .get(wi)?
+            .maps
+            .iter()
+            .find(|m| m.model == model && m.rule == rule)
+            .map(|m| m.quality.metrics.iou_occupied.unwrap_or(0.0))
+    };
+    let n = first.worlds.len();
+    let mut sums = vec![0.0; reports.len()];
+    let mut err_sums = vec![(0.0, 0.0, 0usize); reports.len()];
+    for (wi, w) in first.worlds.iter().enumerate() {
+        s.push_str(&format!("| {} |", w.name));
+        for (k, r) in reports.iter().enumerate() {
+            let v = iou(r, wi);
+            sums[k] += v.unwrap_or(0.0);
+            s.push_str(&format!(" {} |", opt(v)));
+        }
+        for (k, r) in reports.iter().enumerate() {
+            if r.poses == "truth" {
+                continue;
+            }
+            match r.worlds.get(wi).and_then(|w| w.run.path_error) {
+                Some(e) => {
+                    err_sums[k].0 += e.rmse_mm;
+                    err_sums[k].1 += e.mean_heading_deg;
+                    err_sums[k].2 += 1;
+                    s.push_str(&format!(" {:.1} / {:.2} |", e.rmse_mm, e.mean_heading_deg));
+                }
+                None => s.push_str(" - |"),
+            }
+        }
+        s.push('\n');
+    }
+    s.push_str("| **mean** |");
+    for v in &sums {
+        s.push_str(&format!(" {:.3} |", v / n.max(1) as f64));
+    }
+    for (k, r) in reports.iter().enumerate() {
+        if r.poses == "truth" {
+            continue;
+        }
+        let (mm, deg, c) = err_sums[k];
+        let c = c.max(1) as f64;
+        s.push_str(&format!(" {:.1} / {:.2} |", mm / c, deg / c));
+    }
+    s.push('\n');
+    s
+}

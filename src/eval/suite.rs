@@ -15,6 +15,8 @@ use crate::eval::quality::{score_map, Grid, MapQuality};
 use crate::fusion::cpu_mapper::observed_mask;
 use crate::fusion::{FuseGroup, FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};
 use crate::ism::SensorModel;
+use crate::odometry::RecalibrationPolicy;
+use crate::pipeline::refinement::{refine_if_needed, PathError};
 use crate::pipeline::{
     stop_selection::select_stops, Backend, PoseSource, RepeatPolicy, SaturationPolicy, StopPolicy,
 };
@@ -62,6 +64,9 @@ pub struct SuiteConfig {
     pub rules: Vec<FusionRule>,
     /// Input clamp ε.
     pub eps: f32,
+    /// The simulator's periodic pose correction, mm of weighted travel (0: never, as
+    /// on a real robot).
+    pub recalibrate_mm: f64,
 }
 
 impl Default for SuiteConfig {
@@ -74,6 +79,7 @@ impl Default for SuiteConfig {
             repeats: RepeatPolicy::default(),
             rules: FusionRule::all(2.0).to_vec(),
             eps: crate::constants::FUSION_EPS,
+            recalibrate_mm: crate::odometry::DEFAULT_RECALIBRATE_MM,
         }
     }
 }
@@ -104,6 +110,12 @@ pub struct RunFacts {
     pub bumps: usize,
     /// Mean odometric position error at the stops, mm.
     pub mean_pose_error_mm: f64,
+    /// The odometric path's error (RMSE of position, mm; mean heading error, degrees).
+    pub odometry_path_error: Option<PathError>,
+    /// The error of the poses the maps were fused at.
+    pub path_error: Option<PathError>,
+    /// Seconds the pose refinement took (`refined` poses only).
+    pub refine_seconds: Option<f64>,
 }
 
 /// One world's results.
@@ -136,8 +148,10 @@ pub struct SuiteReport {
     pub stops: usize,
     /// Cell edge, mm.
     pub cell_mm: f32,
-    /// `odometry` or `truth`.
+    /// `odometry`, `refined` or `truth`.
     pub poses: String,
+    /// The simulator's periodic pose correction, mm (0: none).
+    pub recalibrate_mm: f64,
     /// Where the maps were fused.
     pub backend: String,
     /// Per world.
@@ -154,16 +168,23 @@ fn simulate_world(w: &SuiteWorld, seed: u64, cfg: &SuiteConfig) -> Result<Simula
     let sim = SimConfig {
         stops: cfg.stops,
         seed,
+        recalibration: (cfg.recalibrate_mm > 0.0)
+            .then(|| RecalibrationPolicy::with_threshold_mm(cfg.recalibrate_mm)),
         ..SimConfig::default()
     }
     .with_umbmark()?;
     let (log, summary) = simulate(&w.world, &IrModel::default(), &sim);
+    let run = std::path::Path::new("(simulated run)");
+    let (log, refine_seconds) = match refine_if_needed(&log, run, cfg.poses, None)? {
+        Some((refined, r)) => (refined, Some(r.report.seconds)),
+        None => (log, None),
+    };
     let policy = StopPolicy {
         poses: cfg.poses,
         saturation: SaturationPolicy::Skip,
         repeats: cfg.repeats,
     };
-    let selected = select_stops(&log, &policy, std::path::Path::new("(simulated run)"))?;
+    let selected = select_stops(&log, &policy, run)?;
     let true_poses = log.stops.iter().filter_map(|s| s.true_pose).collect();
     let facts = RunFacts {
         stops: log.stops.len(),
@@ -172,6 +193,9 @@ fn simulate_world(w: &SuiteWorld, seed: u64, cfg: &SuiteConfig) -> Result<Simula
         skipped_repeats: selected.skipped_repeats,
         bumps: summary.bumps,
         mean_pose_error_mm: summary.mean_pose_error_mm,
+        odometry_path_error: PathError::of(&log, PoseSource::Odometry),
+        path_error: PathError::of(&log, cfg.poses),
+        refine_seconds,
     };
     Ok(Simulated {
         stops: selected.stops,
@@ -333,6 +357,7 @@ pub fn run_suite(
         stops: cfg.stops,
         cell_mm: cfg.cell_mm,
         poses: cfg.poses.name().into(),
+        recalibrate_mm: cfg.recalibrate_mm,
         backend: backend.describe(),
         worlds: results,
     })
