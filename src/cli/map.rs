@@ -78,7 +78,7 @@ pub fn map_log_bytes(
     let (options, selected, extent, outside) = (options.clone(), selected, extent, outside);
     let log = plan.log(log);
     if outside.outside > 0 {
-        eprintln!("gridfuse: warning: {}", outside.describe(&extent));
+        eprintln!("gridfuse: warning: {}", outside.describe(extent));
     }
     if m.follows_run(world) {
         eprintln!(
@@ -115,7 +115,7 @@ pub fn map_log_bytes(
         log_file,
         log_bytes,
         log,
-        selected: &selected,
+        selected,
         backend: backend.describe_for(&model),
         options: &options,
         model_source: m.model_source(),

@@ -218,8 +218,8 @@ pub fn poses_table(reports: &[SuiteReport], model: &str, rule: &str) -> String {
     let Some(first) = reports.first() else {
         return String::new();
     };
-    let mut head = String::from("| world |");
-    let mut rule_line = String::from("|---|");
+    let mut head = String::from("| world | seed |");
+    let mut rule_line = String::from("|---|---|");
     for r in reports {
         head.push_str(&format!(" IoU {} |", r.poses));
         rule_line.push_str("---|");
@@ -243,7 +243,7 @@ pub fn poses_table(reports: &[SuiteReport], model: &str, rule: &str) -> String {
     let mut sums = vec![0.0; reports.len()];
     let mut err_sums = vec![(0.0, 0.0, 0usize); reports.len()];
     for (wi, w) in first.worlds.iter().enumerate() {
-        s.push_str(&format!("| {} |", w.name));
+        s.push_str(&format!("| {} | {} |", w.name, w.seed));
         for (k, r) in reports.iter().enumerate() {
             let v = iou(r, wi);
             sums[k] += v.unwrap_or(0.0);
@@ -265,7 +265,7 @@ pub fn poses_table(reports: &[SuiteReport], model: &str, rule: &str) -> String {
         }
         s.push('\n');
     }
-    s.push_str("| **mean** |");
+    s.push_str("| **mean** | |");
     for v in &sums {
         s.push_str(&format!(" {:.3} |", v / n.max(1) as f64));
     }

@@ -218,7 +218,7 @@ impl Scorer for GpuScorer {
     fn score(&mut self, fields: &[MatchField], jobs: &[ScoreJob]) -> Result<Vec<Vec<f32>>> {
         let limits = self.ctx.device.limits();
         let cap = MAX_BATCH_BYTES
-            .min(u64::from(limits.max_storage_buffer_binding_size))
+            .min(limits.max_storage_buffer_binding_size)
             .min(limits.max_buffer_size);
         let mut out = Vec::with_capacity(jobs.len());
         let mut start = 0;
