@@ -59,22 +59,8 @@ impl MatchField {
             return None;
         }
         let pad = p.margin_mm + 3.0 * p.hit_sigma_mm.max(p.free_sigma_mm);
-        let origin = [
-            ((lo[0] - pad) / p.cell_mm).floor() * p.cell_mm,
-            ((lo[1] - pad) / p.cell_mm).floor() * p.cell_mm,
-        ];
-        let side = |k: usize| {
-            (((hi[k] + pad - origin[k]) / p.cell_mm).ceil() as usize).clamp(1, MAX_FIELD_SIDE)
-        };
-        let (cols, rows) = (side(0), side(1));
-        let mut f = MatchField {
-            origin_mm: origin,
-            cell_mm: p.cell_mm,
-            cols,
-            rows,
-            occ: vec![0.0; cols * rows],
-            free: vec![0.0; cols * rows],
-        };
+        let mut f = MatchField::empty([[lo[0] - pad, lo[1] - pad], [hi[0] + pad, hi[1] + pad]], p);
+        let (cols, rows) = (f.cols, f.rows);
         let mut density = vec![0.0f32; cols * rows];
         f.splat(&mut density, hits, p.hit_sigma_mm);
         for (o, &d) in f.occ.iter_mut().zip(&density) {

@@ -23,9 +23,9 @@
 use std::collections::HashMap;
 
 use crate::refine::evidence::StopEvidence;
-use crate::refine::pose_graph::{Edge, LinearTerms, PoseGraph, Prior};
+use crate::refine::pose_graph::{LinearTerms, PoseGraph, Prior};
 use crate::refine::refiner::StepNoise;
-use crate::refine::se2::{between, diag, inverse3, Mat3};
+use crate::refine::se2::{inverse3, Mat3};
 use crate::robot::Pose;
 
 /// Settings of the per-stop alignment (defaults: [`AlignParams::default`]).
@@ -88,17 +88,7 @@ pub fn align_stops(
         return g.nodes;
     }
     g.fixed[0] = true;
-    for s in 1..n {
-        let u = between(odom[s - 1], odom[s]);
-        let info = inverse3(&noise.step(odom, s)).unwrap_or(diag([1e6, 1e6, 1e9]));
-        g.edges.push(Edge {
-            i: s - 1,
-            j: s,
-            z: u,
-            info,
-            robust: None,
-        });
-    }
+    g.edges = noise.chain_edges(odom);
     for &(s, z, ref cov) in fixes {
         if let Some(info) = inverse3(cov) {
             g.priors.push(Prior {

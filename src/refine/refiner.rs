@@ -1148,6 +1148,19 @@ impl StepNoise<'_> {
         crate::refine::se2::mat_add(&self.model.step(u), &self.extra[s])
     }
 
+    /// The odometry edges of a chain over every stop of `dr` (stop s − 1 to s).
+    pub fn chain_edges(&self, dr: &[Pose]) -> Vec<Edge> {
+        (1..dr.len())
+            .map(|s| Edge {
+                i: s - 1,
+                j: s,
+                z: between(dr[s - 1], dr[s]),
+                info: inverse3(&self.step(dr, s)).unwrap_or(diag([1e6, 1e6, 1e9])),
+                robust: None,
+            })
+            .collect()
+    }
+
     /// Pose of stop `b` in stop `a`'s frame along `dr` (a ≤ b), and its covariance.
     pub fn between(&self, dr: &[Pose], a: usize, b: usize) -> (Pose, Mat3) {
         let mut t = Pose::default();
@@ -1227,17 +1240,7 @@ fn spread_to_stops(
         init.push(compose(solved[k], between(odom[anchors[k]], odom[s])));
     }
     let mut g = PoseGraph::new(init);
-    for s in 1..odom.len() {
-        let u = between(odom[s - 1], odom[s]);
-        let info = inverse3(&noise.step(odom, s)).unwrap_or(diag([1e6, 1e6, 1e9]));
-        g.edges.push(Edge {
-            i: s - 1,
-            j: s,
-            z: u,
-            info,
-            robust: None,
-        });
-    }
+    g.edges = noise.chain_edges(odom);
     let stiff = diag([1e4, 1e4, 1e8]);
     for (k, &a) in anchors.iter().enumerate() {
         g.priors.push(Prior {
