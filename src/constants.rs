@@ -1,4 +1,4 @@
-//! Numbers from the paper and from DESIGN.md, in one place, each with its source.
+//! Numbers from the paper and our own choices, in one place, each with its source.
 
 /// Robot body radius, mm (paper §II: 58 mm diameter).
 pub const ROBOT_RADIUS_MM: f64 = 29.0;
@@ -13,14 +13,14 @@ pub const N_SENSORS: usize = 8;
 /// Readings averaged per stop (paper §V: 10 measurements).
 pub const READINGS_PER_STOP: usize = 10;
 
-/// Sensor position angles on the body edge, degrees CCW from forward (DESIGN §2).
+/// Sensor position angles on the body edge, degrees CCW from forward (docs/FORMATS.md, sensor order).
 pub const SENSOR_POSITION_DEG: [f64; N_SENSORS] =
     [68.0, 43.0, 13.0, -13.0, -43.0, -68.0, -158.0, 158.0];
-/// Sensor pointing directions, degrees CCW from forward (DESIGN §2).
+/// Sensor pointing directions, degrees CCW from forward (docs/FORMATS.md, sensor order).
 pub const SENSOR_DIRECTION_DEG: [f64; N_SENSORS] =
     [90.0, 45.0, 0.0, 0.0, -45.0, -90.0, 180.0, 180.0];
 
-/// Local-map radius R, mm: about 56 mm sensor range + 29 mm robot radius (DESIGN §6).
+/// Local-map radius R, mm: about 56 mm sensor range + 29 mm robot radius (docs/FORMATS.md, inverse sensor model).
 pub const ISM_RADIUS_MM: f32 = 85.0;
 /// Hidden units of the inverse sensor model (paper Fig. 6: 12-10-1).
 pub const ISM_HIDDEN: usize = 10;
@@ -33,11 +33,11 @@ pub const TRAINING_HEADINGS: usize = 72;
 /// Target block MSE (paper §V: 0.03).
 pub const TARGET_MSE: f64 = 0.03;
 
-/// Default global map: 800 × 800 cells (paper §VI) of 1 mm (DESIGN §7, our choice).
+/// Default global map: 800 × 800 cells (paper §VI) of 1 mm (our choice).
 pub const MAP_CELLS: usize = 800;
 /// Default cell size, mm.
 pub const MAP_CELL_MM: f32 = 1.0;
-/// Default fusion input clamp ε (DESIGN §7).
+/// Default fusion input clamp ε (docs/quality.md).
 pub const FUSION_EPS: f32 = 0.001;
 /// Default number of stops (paper §VI: 1000 iterations).
 pub const DEFAULT_STOPS: usize = 1000;

@@ -55,7 +55,7 @@
 //! `gridfuse = { version = "0.1", default-features = false, features = ["gpu"] }`.
 
 // Loops over fixed-size arrays are indexed on purpose: the CPU reference keeps the
-// shaders' loop shape so the two read side by side (STYLE.md).
+// shaders' loop shape so the two read side by side.
 #![allow(clippy::needless_range_loop)]
 #![warn(missing_docs)]
 

@@ -1,4 +1,4 @@
-//! The model file (DESIGN §6): the shipped default, exact save/load, and clear errors for
+//! The model file (docs/FORMATS.md, inverse sensor model): the shipped default, exact save/load, and clear errors for
 //! wrong shapes, NaN weights, unknown formats, bad radius or prior.
 
 use std::path::Path;

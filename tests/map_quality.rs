@@ -53,7 +53,7 @@ fn bayes_with_true_poses_meets_the_quality_bar() {
     assert!(m.roc_auc.unwrap() >= 0.93, "AUC {:?}", m.roc_auc);
     assert!(m.iou_occupied.unwrap() >= 0.25, "IoU {:?}", m.iou_occupied);
     assert!(m.coverage > 0.8, "coverage {}", m.coverage);
-    // The paper's plain prior erodes obstacles (DESIGN §7): worse IoU.
+    // The paper's plain prior erodes obstacles (docs/quality.md): worse IoU.
     let plain = r[1].metrics.as_ref().unwrap();
     eprintln!("bayes/plain prior: {plain:?}");
     assert!(plain.iou_occupied.unwrap_or(0.0) < m.iou_occupied.unwrap());

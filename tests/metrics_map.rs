@@ -1,4 +1,4 @@
-//! Map metrics (DESIGN §8) through the public API: JSON form, AUC against a brute-force
+//! Map metrics (docs/quality.md) through the public API: JSON form, AUC against a brute-force
 //! pair count, and the evaluation region of a walled arena.
 
 use rand::{Rng, SeedableRng};

@@ -1,4 +1,4 @@
-//! UMBmark recovers injected wheel errors of both signs (DESIGN §4, issue 3), and the
+//! UMBmark recovers injected wheel errors of both signs (README, the simulator and odometry), and the
 //! signs of α and β derived for our frame are right.
 
 use gridfuse::odometry::umbmark::{umbmark, Experiment, UmbmarkConfig};

@@ -917,7 +917,7 @@ fn only_folders_gridfuse_wrote_are_replaced() {
     assert!(legacy.join(".gridfuse-manifest.json").is_file());
 }
 
-/// The inputs of issue 10 kept as files (tests/fixtures/issue10/): each is refused by
+/// Hostile inputs kept as files (tests/fixtures/issue10/): each is refused by
 /// its parser with the file, line and field.
 #[test]
 fn the_fixtures_of_issue_10_are_refused_by_their_parsers() {

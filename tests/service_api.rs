@@ -277,8 +277,10 @@ fn token_guards_writes_only() {
         use std::io::{Read, Write};
         let mut c = std::net::TcpStream::connect(s.url.strip_prefix("http://").unwrap()).unwrap();
         c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-        c.write_all(b"POST /v1/runs HTTP/1.1\r\nHost: x\r\nContent-Length: 1073741824\r\n\r\n")
-            .unwrap();
+        c.write_all(
+            b"POST /v1/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 1073741824\r\n\r\n",
+        )
+        .unwrap();
         let mut head = [0u8; 12];
         c.read_exact(&mut head).unwrap();
         assert_eq!(&head, b"HTTP/1.1 413", "declared 1 GiB without a token");
@@ -313,4 +315,105 @@ fn token_guards_writes_only() {
             .send_bytes(b"{}"),
     );
     assert_eq!(st, 202, "{}", String::from_utf8_lossy(&b));
+}
+
+/// One raw HTTP/1.1 request with the given headers (and body); the status code.
+fn raw_status(s: &Server, method: &str, path: &str, headers: &[(&str, &str)], body: &[u8]) -> u16 {
+    use std::io::{Read, Write};
+    let mut c = std::net::TcpStream::connect(s.url.strip_prefix("http://").unwrap()).unwrap();
+    c.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let mut req = format!("{method} {path} HTTP/1.1\r\nConnection: close\r\n");
+    for (k, v) in headers {
+        req.push_str(&format!("{k}: {v}\r\n"));
+    }
+    req.push_str(&format!("Content-Length: {}\r\n\r\n", body.len()));
+    c.write_all(req.as_bytes()).unwrap();
+    c.write_all(body).unwrap();
+    let mut out = Vec::new();
+    let _ = c.read_to_end(&mut out);
+    let text = String::from_utf8_lossy(&out);
+    text.split(' ')
+        .nth(1)
+        .and_then(|c| c.parse().ok())
+        .unwrap_or(0)
+}
+
+#[test]
+fn browser_facing_requests_are_checked_for_host_and_origin() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = std::fs::read(simulate(dir.path(), "run.jsonl", 5, 3)).unwrap();
+    let s = Server::start(&dir.path().join("data"), &["--allow-host", "mapper.lab"]);
+    let here = s.url.strip_prefix("http://").unwrap().to_string();
+    let port = here.rsplit_once(':').unwrap().1.to_string();
+    let local = format!("localhost:{port}");
+    let named = format!("mapper.lab:{port}");
+    let same = format!("http://{here}");
+    let same_page = format!("http://{here}/");
+    // Reads: a name the server does not answer to is refused (DNS rebinding).
+    for (host, want) in [
+        (here.as_str(), 200),
+        (local.as_str(), 200),
+        (named.as_str(), 200),
+        ("[::1]:80", 200),
+        ("evil.example", 421),
+        ("evil.example:8080", 421),
+        ("127.0.0.1.evil.example", 421),
+        ("localhost.evil.example", 421),
+    ] {
+        for path in ["/", "/v1/runs"] {
+            assert_eq!(
+                raw_status(&s, "GET", path, &[("Host", host)], b""),
+                want,
+                "GET {path} with Host {host}"
+            );
+        }
+    }
+    // Writes: a browser's request from another origin is refused whatever
+    // Sec-Fetch-Site says; one from this server's page, or a client that sends no
+    // Origin, is served.
+    let h = here.as_str();
+    let cases: Vec<(Vec<(&str, &str)>, u16)> = vec![
+        (vec![("Host", h), ("Origin", "https://evil.example")], 403),
+        (
+            vec![
+                ("Host", h),
+                ("Origin", "https://evil.example"),
+                ("Sec-Fetch-Site", "same-origin"),
+            ],
+            403,
+        ),
+        (vec![("Host", h), ("Origin", "null")], 403),
+        (
+            vec![("Host", h), ("Referer", "http://evil.example/page")],
+            403,
+        ),
+        (
+            vec![("Host", h), ("Sec-Fetch-Site", "same-origin, cross-site")],
+            403,
+        ),
+        (vec![("Host", h), ("Sec-Fetch-Site", "same-site")], 403),
+        (
+            vec![("Host", "evil.example"), ("Origin", "http://evil.example")],
+            421,
+        ),
+        (
+            vec![
+                ("Host", h),
+                ("Origin", same.as_str()),
+                ("Sec-Fetch-Site", "same-origin"),
+            ],
+            201,
+        ),
+        (vec![("Host", h), ("Referer", same_page.as_str())], 200),
+        (vec![("Host", h)], 200),
+    ];
+    for (headers, want) in cases {
+        let mut hs = headers.clone();
+        hs.push(("Content-Type", "application/x-ndjson"));
+        assert_eq!(
+            raw_status(&s, "POST", "/v1/runs", &hs, &log),
+            want,
+            "POST /v1/runs with {headers:?}"
+        );
+    }
 }

@@ -115,7 +115,7 @@ fn bad_bodies_get_clear_4xx() {
     // A 1 GB body, declared: refused from its header, before it is read.
     let gb = 1u64 << 30;
     let head = format!(
-        "POST /v1/runs HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-ndjson\r\nContent-Length: {gb}\r\n\r\n"
+        "POST /v1/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/x-ndjson\r\nContent-Length: {gb}\r\n\r\n"
     );
     let (code, answer) = raw_stream(&s.url, &head, gb);
     assert_eq!(code, 413, "{answer}");
@@ -124,7 +124,7 @@ fn bad_bodies_get_clear_4xx() {
         "{answer}"
     );
     // A 1 GB body, chunked (no length): refused once past the limit.
-    let head = "POST /v1/runs HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n";
+    let head = "POST /v1/runs HTTP/1.1\r\nHost: 127.0.0.1\r\nTransfer-Encoding: chunked\r\n\r\n";
     let (code, answer) = raw_stream(&s.url, head, gb);
     assert_eq!(code, 413, "{answer}");
 

@@ -116,3 +116,48 @@ fn kill9_during_a_job_then_restart() {
         );
     }
 }
+
+#[test]
+fn planted_links_and_special_files_in_the_data_folder_are_not_served() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let log = std::fs::read(simulate(dir.path(), "run.jsonl", 5, 2)).unwrap();
+    let secret = dir.path().join("secret.txt");
+    std::fs::write(&secret, "the operator's secret\n").unwrap();
+    let a = agent();
+    let mut s = Server::start(&data, &[]);
+    let run = upload(&a, &s, &log);
+    s.term(Duration::from_secs(20));
+    // The run's log replaced by a link to another file; a summary that is a link; a
+    // summary that is a FIFO.
+    let runs = data.join("runs");
+    let log_file = runs.join(format!("{run}.jsonl"));
+    std::fs::remove_file(&log_file).unwrap();
+    std::os::unix::fs::symlink(&secret, &log_file).unwrap();
+    let fake = "0123456789abcdef0123456789abcdef";
+    std::os::unix::fs::symlink(
+        runs.join(format!("{run}.json")),
+        runs.join(format!("{fake}.json")),
+    )
+    .unwrap();
+    let fifo = "fedcba9876543210fedcba9876543210";
+    let fifo_path = runs.join(format!("{fifo}.json"));
+    let made = std::process::Command::new("mkfifo")
+        .arg(&fifo_path)
+        .status()
+        .unwrap();
+    assert!(made.success());
+    let s = Server::start(&data, &[]);
+    let (st, body) = get(&a, &s.at(&format!("/v1/runs/{run}/run.jsonl")));
+    assert_ne!(st, 200);
+    assert!(!String::from_utf8_lossy(&body).contains("secret"));
+    // The listing answers (the FIFO does not block it) and leaves the planted ones out.
+    let (st, body) = get(&a, &s.at("/v1/runs"));
+    assert_eq!(st, 200);
+    let text = String::from_utf8_lossy(&body);
+    assert!(
+        text.contains(&run) && !text.contains(fake) && !text.contains(fifo),
+        "{text}"
+    );
+    assert_eq!(get(&a, &s.at(&format!("/v1/runs/{fake}"))).0, 404);
+}

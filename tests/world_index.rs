@@ -304,7 +304,7 @@ fn ten_thousand_obstacles_simulate_100_stops_in_under_a_second() {
         summary.bumps > 0,
         "the robot must meet obstacles to test anything"
     );
-    // A linear scan took 10 s for 9,471 circles (issue 10); the index ~0.03 s here.
+    // A linear scan took 10 s for 9,471 circles; the index ~0.03 s here.
     assert!(
         secs < 1.0,
         "100 stops among 10 000 obstacles took {secs:.2} s"

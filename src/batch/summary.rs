@@ -91,7 +91,7 @@ pub const FACT_COLUMNS: [&str; 13] = [
     "stops_fused",
 ];
 
-/// Metrics, in CSV column order (the all-free baseline beside accuracy, DESIGN §8).
+/// Metrics, in CSV column order (the all-free baseline beside accuracy, docs/quality.md).
 pub const METRIC_COLUMNS: [&str; 13] = [
     "accuracy",
     "all_free_accuracy",

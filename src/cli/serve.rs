@@ -54,6 +54,11 @@ pub struct Args {
     /// Name the GPU adapter.
     #[arg(long, short)]
     pub verbose: bool,
+    /// A host name the server answers to (repeatable), e.g. the machine's DNS name
+    /// when it is reached by name. IP addresses and localhost always pass; a request
+    /// whose Host header names anything else is refused (DNS rebinding).
+    #[arg(long, value_name = "NAME")]
+    pub allow_host: Vec<String>,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -101,5 +106,6 @@ pub fn run(a: Args) -> Result<()> {
         request_timeout: Duration::from_secs_f64(a.request_timeout),
         token,
         verbose: a.verbose,
+        allow_hosts: a.allow_host,
     })
 }

@@ -1,5 +1,5 @@
 //! `gridfuse train`: trains the 12-10-1 inverse sensor model online (paper §V) and
-//! writes the model file (DESIGN §6) with its training curve beside it.
+//! writes the model file (docs/FORMATS.md, inverse sensor model) with its training curve beside it.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;

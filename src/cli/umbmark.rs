@@ -1,5 +1,5 @@
 //! `gridfuse umbmark`: Borenstein's bidirectional square-path experiment in simulation
-//! (DESIGN §4): estimate E_d and E_b of simulated wheels, print E_max,syst before and
+//! (README, the simulator and odometry): estimate E_d and E_b of simulated wheels, print E_max,syst before and
 //! after the correction, optionally write the calibration file.
 
 use std::path::PathBuf;

@@ -1,6 +1,6 @@
 //! Calibrating a network's fusion reference p_ref on generated worlds.
 //!
-//! With `--prior model` each update adds J(p) − J(p_ref). DESIGN's choice p_ref = p0 (the
+//! With `--prior model` each update adds J(p) − J(p_ref). The default choice p_ref = p0 (the
 //! prior) is right when the stops' views are independent; they are not — neighbouring
 //! stops see the same face through the same blur, and Bayes counts that blur again and
 //! again, painting a band of "occupied" in front of every face. A higher reference asks

@@ -57,7 +57,7 @@ impl MapStop {
     }
 }
 
-/// Which prior each update subtracts (DESIGN §7).
+/// Which prior each update subtracts (docs/quality.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PriorMode {
     /// Subtract J(p0) with p0 from the model file: an output equal to the prior changes nothing.
@@ -369,7 +369,7 @@ pub fn fuse_groups_ref<M: LocalModel + ?Sized>(net: &M, groups: &mut [FuseGroup<
     }
 }
 
-/// Marks the cells some stop's disc touched (the "observed" cells of DESIGN §8),
+/// Marks the cells some stop's disc touched (the "observed" cells of docs/quality.md),
 /// with the same disc test as [`fuse_stop`].
 pub fn observed_mask(map: &GlobalMap, radius_mm: f32, stops: &[MapStop]) -> Vec<bool> {
     let mut seen = vec![false; map.cols * map.rows];

@@ -1,4 +1,4 @@
-//! The global map: a grid of J-sums (DESIGN §7).
+//! The global map: a grid of J-sums (docs/quality.md).
 
 use glam::Vec2;
 

@@ -1,4 +1,4 @@
-//! Map quality against the ground truth (DESIGN §8).
+//! Map quality against the ground truth (docs/quality.md).
 //!
 //! The **evaluation region** is what the robot could ever sense: the free cells
 //! 4-connected to the start cell (a flood fill over the truth raster) plus the occupied
@@ -14,11 +14,11 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 /// Occupied cells within this distance (mm, centre to centre) of a reachable free
-/// cell belong to the evaluation region (DESIGN §8: "within 10 mm"). With cells
+/// cell belong to the evaluation region ("within 10 mm", docs/quality.md). With cells
 /// coarser than this, the distance is one cell, so wall faces are never dropped.
 pub const WALL_FACE_MM: f64 = 10.0;
 
-/// Quality of a map over the observed evaluation region (DESIGN §8). Metrics that are
+/// Quality of a map over the observed evaluation region (docs/quality.md). Metrics that are
 /// undefined for the cells at hand (e.g. AUC with only one class) are `None` (`null`
 /// in JSON).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

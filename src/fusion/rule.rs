@@ -1,4 +1,4 @@
-//! Fusion rules: Bayes and three pseudo-information measures (DESIGN §7).
+//! Fusion rules: Bayes and three pseudo-information measures (docs/quality.md).
 //!
 //! Every rule is a function J on (0, 1) — continuous, strictly increasing, odd
 //! about ½, unbounded at 0 and 1 — and fusion is J(p) = J(p1) + J(p2). The map
@@ -12,7 +12,7 @@ use std::str::FromStr;
 pub enum FusionRule {
     /// J(p) = logit p (Bayesian fusion with prior ½).
     Bayes,
-    /// J(p) = tan(π(p − ½)) — our choice (DESIGN §7).
+    /// J(p) = tan(π(p − ½)) — our choice (docs/quality.md).
     PimTan,
     /// J(p) = p/(1−p) − (1−p)/p = 2 sinh(logit p) — our choice.
     PimOdds,

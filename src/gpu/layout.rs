@@ -29,7 +29,7 @@ pub const FUSE_WG_COLS: u32 = 8;
 /// lavapipe, CPU-s per 1000-stop map with one row of 8 invocations per workgroup:
 /// bands of 4 rows 0.383, 8 rows 0.347, 16 rows 0.353 (the per-workgroup start-up
 /// of llvmpipe against fewer, longer items); tiles of 8 × 8 cells, one workgroup
-/// each as in issue 6's kernel, took 0.578.
+/// each as in the first kernel, took 0.578.
 pub const FUSE_BAND_ROWS: u32 = 8;
 /// Workgroup size of the network-evaluation kernel, invocations.
 pub const EVAL_WORKGROUP: u32 = 64;

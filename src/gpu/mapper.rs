@@ -21,8 +21,8 @@
 //! that would not fit is split.
 //!
 //! Design measurements (lavapipe on 2 cores, 1000 stops on 800 × 800 cells of 1 mm,
-//! CPU-seconds of the driver's threads per map; issue 6 and issue 11):
-//! - issue 6's one-map kernel (one dispatch per stop, the stop a uniform block at a
+//! CPU-seconds of the driver's threads per map; measured on earlier versions):
+//! - the first one-map kernel (one dispatch per stop, the stop a uniform block at a
 //!   dynamic offset, one workgroup per 8 × 8-cell tile) took 0.73: 0.95 when tiles
 //!   looped over stop lists (llvmpipe gathers every storage read lane by lane);
 //! - many maps per dispatch need the stop from a storage array: with one
@@ -40,7 +40,7 @@
 //!   with J = p they still cost 0.66: the memory operations dominate); 0.82 with
 //!   the variants' constants in a uniform array instead of pipeline constants;
 //! - the map in a storage buffer: 0.65, against 0.72 as an r32float storage
-//!   texture (issue 6: an image access adds per-lane texel addressing; the buffer
+//!   texture (measured: an image access adds per-lane texel addressing; the buffer
 //!   is also `GlobalMap::sum` byte for byte, no row padding on the way back).
 
 use std::collections::HashMap;

@@ -6,7 +6,7 @@
 //! network is evaluated, as the mapper evaluates it ([`Network::stop_pre`] +
 //! [`Network::eval_cell`]), at points drawn uniformly in the local disc, against the
 //! ground truth (1 inside a wall or obstacle, else 0). Reported over all points, over
-//! the points the robot's centre can see (the `visible` definition of DESIGN §6), and
+//! the points the robot's centre can see (the `visible` training targets of `gridfuse train --targets visible`), and
 //! over the poses with an obstacle inside the disc. Seeded: `ChaCha8Rng` streams 1
 //! (poses), 2 (readings), 3 (points).
 //!

@@ -1,4 +1,4 @@
-//! Input features of the inverse sensor model, all scaled to [0, 1] (DESIGN §6).
+//! Input features of the inverse sensor model, all scaled to [0, 1] (docs/FORMATS.md, inverse sensor model).
 
 use crate::constants::{IR_MAX, ISM_INPUTS, N_SENSORS};
 

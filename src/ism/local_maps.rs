@@ -4,7 +4,7 @@
 //!
 //! Local maps are drawn in the world's orientation (x right, y up) around the robot's
 //! centre, as in the paper's Fig. 7 where the heading is marked: occupied dark, free
-//! light (DESIGN §8: grey = round(254·(1 − p))), white outside the disc, the disc's
+//! light (grey = round(254·(1 − p)), docs/FORMATS.md), white outside the disc, the disc's
 //! edge (the outer circle, radius R) and the heading line (centre → edge) in grey.
 
 use rand::{Rng, SeedableRng};

@@ -1,4 +1,4 @@
-//! The inverse sensor model: the 12-10-1 perceptron (DESIGN §6), its training, and
+//! The inverse sensor model: the 12-10-1 perceptron (docs/FORMATS.md, inverse sensor model), its training, and
 //! the analytic baseline it is compared with.
 
 pub mod analytic;

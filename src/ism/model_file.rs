@@ -1,4 +1,4 @@
-//! The inverse sensor model's JSON file (DESIGN §6): load, validate, save.
+//! The inverse sensor model's JSON file (docs/FORMATS.md, inverse sensor model): load, validate, save.
 //!
 //! ```json
 //! {"format": "gridfuse-ism/1", "radius_mm": 85.0, "hidden": 10, "prior": 0.06,
@@ -10,7 +10,7 @@
 //!
 //! Numbers are written with the shortest decimal that reads back as the same f32, so
 //! save → load is exact. Unknown top-level keys are ignored (other tools may add some);
-//! everything DESIGN §6 names is checked: an error names the file, the line of the key and
+//! every field the format names is checked: an error names the file, the line of the key and
 //! the field (`w1[3][7]`), and says what was wrong.
 
 use std::path::{Path, PathBuf};
@@ -47,9 +47,9 @@ pub const BUILTIN_MODELS: [(&str, &str, &str); 2] = [
 pub struct Model {
     /// The 12-10-1 network.
     pub network: Network,
-    /// Local-map radius R, mm: the features scale positions by it (DESIGN §6: 85 mm).
+    /// Local-map radius R, mm: the features scale positions by it (85 mm by default).
     pub radius_mm: f32,
-    /// The network's prior p0: the occupied share of its training targets (DESIGN §6–7).
+    /// The network's prior p0: the occupied share of its training targets (docs/FORMATS.md).
     pub prior: f32,
     /// The fusion reference p_ref (optional key `fusion_reference`): the output that
     /// changes nothing when fused with `--prior model` (each update adds
@@ -278,7 +278,7 @@ impl Model {
         Ok(())
     }
 
-    /// The model as JSON text in DESIGN §6's layout: one line per row of `w1`, the
+    /// The model as JSON text in the documented layout (docs/FORMATS.md): one line per row of `w1`, the
     /// training record pretty-printed. Refuses an invalid model (see [`Model::validate`]).
     pub fn to_json(&self) -> std::result::Result<String, String> {
         self.validate()?;

@@ -1,4 +1,4 @@
-//! The 12-10-1 perceptron of the inverse sensor model (DESIGN §6), in f32.
+//! The 12-10-1 perceptron of the inverse sensor model (docs/FORMATS.md, inverse sensor model), in f32.
 //!
 //! This is the CPU reference that the WGSL kernels (`shaders/fuse.wgsl`,
 //! `shaders/ism.wgsl`) are diffed against: the operation order below is the shader's. The first layer

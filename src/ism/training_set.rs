@@ -1,4 +1,4 @@
-//! The inverse sensor model's training set (paper §V, DESIGN §6).
+//! The inverse sensor model's training set (paper §V; docs/FORMATS.md, inverse sensor model).
 //!
 //! N = 78 positions in the training world (`fixtures/worlds/training.toml`: a 600 × 600 mm
 //! arena inside 10 mm walls, one 160 × 100 mm box), × 72 headings in 5° steps = 5616
@@ -56,7 +56,7 @@ pub const VISIBLE_DEPTH_MM: f64 = 5.0;
 /// Target points drawn per pattern (before the `visible` mode drops hidden ones).
 pub const DEFAULT_POINTS_PER_PATTERN: usize = 100;
 
-/// Which sampled points are training targets (DESIGN §6).
+/// Which sampled points are training targets (docs/FORMATS.md, inverse sensor model).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TargetMode {
     /// Every sampled point, with its ground-truth occupancy (the paper's way).

@@ -1,6 +1,6 @@
 //! UMBmark, Borenstein & Feng's bidirectional square-path experiment (1996), in
 //! simulation: estimate E_d and E_b from the end-position errors of n square runs
-//! clockwise and n counter-clockwise (DESIGN §4, paper §IV-B).
+//! clockwise and n counter-clockwise (paper §IV-B; README, the simulator and odometry).
 //!
 //! # The experiment in our frame
 //!

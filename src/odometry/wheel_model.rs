@@ -1,7 +1,7 @@
 //! The kinematic wheel model of paper §IV-B, equations (1)–(3), with the UMBmark
 //! corrections (4)–(6) applied from a [`Calibration`].
 //!
-//! Our convention (DESIGN §1): θ counter-clockwise from +x, so with θ_paper = π/2 − θ the
+//! Our convention (ARCHITECTURE.md): θ counter-clockwise from +x, so with θ_paper = π/2 − θ the
 //! paper's equations become
 //!
 //! ```text

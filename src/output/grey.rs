@@ -3,7 +3,7 @@
 
 use crate::output::font;
 
-/// Grey level of p = 0 (free) in map images: 254 (DESIGN §8).
+/// Grey level of p = 0 (free) in map images: 254 (docs/quality.md).
 pub const GREY_FREE: u8 = 254;
 /// Grey level of p = 1 (occupied) in map images.
 pub const GREY_OCCUPIED: u8 = 0;
@@ -20,7 +20,7 @@ pub struct GreyImage {
 }
 
 /// Grey level of an occupancy probability: round(254·(1 − p)), occupied dark
-/// (DESIGN §8). `p` is clamped to [0, 1]; NaN is drawn as ½ (127).
+/// (docs/quality.md). `p` is clamped to [0, 1]; NaN is drawn as ½ (127).
 #[inline]
 pub fn probability_to_grey(p: f32) -> u8 {
     let p = if p.is_nan() { 0.5 } else { p.clamp(0.0, 1.0) };
@@ -136,7 +136,7 @@ impl GreyImage {
         GreyImage::from_map(&probs, cols, rows)
     }
 
-    /// The ground truth with the evaluation region marked (DESIGN §8): inside the
+    /// The ground truth with the evaluation region marked (docs/quality.md): inside the
     /// region occupied 0 and free 254; outside it occupied 96 and free 205 (the ROS
     /// "unknown" grey), so the region's outline is visible. Row conventions as
     /// [`GreyImage::from_truth`]; `region` is in map order too.

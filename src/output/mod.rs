@@ -1,7 +1,7 @@
 //! Writing results: atomic files and folders, PNG, ROS map_server PGM/YAML, NumPy .npy,
 //! side-by-side figures (text in the font8x8 font) and Markdown tables.
 //!
-//! Conventions (DESIGN §8): maps are row-major with row 0 = lowest y; images (PNG, PGM)
+//! Conventions (docs/FORMATS.md): maps are row-major with row 0 = lowest y; images (PNG, PGM)
 //! have row 0 at the top, so writers flip rows; `.npy` keeps the map's order.
 
 pub mod atomic;

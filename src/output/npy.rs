@@ -1,6 +1,6 @@
 //! NumPy `.npy` files (format version 1.0) of a map's raw probabilities:
 //! float32 little-endian (`'<f4'`), shape (rows, cols), C order, row 0 = lowest y
-//! (DESIGN §8), so `np.load("map.npy")[row, col]` is the map's cell (col, row) and
+//! (docs/quality.md), so `np.load("map.npy")[row, col]` is the map's cell (col, row) and
 //! `np.flipud` of it is the picture.
 //!
 //! Hand-written on purpose (checked against the maintained crates): `npyz` 0.9 pads

@@ -1,4 +1,4 @@
-//! PNG maps: 8-bit grey, occupied dark, value = round(254·(1 − p)) (DESIGN §8);
+//! PNG maps: 8-bit grey, occupied dark, value = round(254·(1 − p)) (docs/quality.md);
 //! image row 0 is the top of the map (the map's row 0 is the lowest y).
 
 use std::path::Path;

@@ -1,4 +1,4 @@
-//! ROS map_server / nav2 maps: a PGM (P5) image plus a YAML description (DESIGN §8).
+//! ROS map_server / nav2 maps: a PGM (P5) image plus a YAML description (docs/quality.md).
 //!
 //! The YAML holds `image` (relative to the YAML file), `resolution` (metres per pixel),
 //! `origin: [x, y, 0.0]` (metres: the lower-left corner of the lower-left pixel),

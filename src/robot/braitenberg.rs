@@ -1,4 +1,4 @@
-//! Braitenberg obstacle avoidance with seeded wandering (paper §VI, ref. 14; DESIGN §5).
+//! Braitenberg obstacle avoidance with seeded wandering (paper §VI, ref. 14; README, exploration).
 //!
 //! Wheel speeds come from Webots' khepera controller matrix applied to (1 − s/512), so
 //! an obstacle on one side speeds up the wheel on that side and slows the other. To

@@ -1,6 +1,6 @@
 //! The default explorer: Braitenberg obstacle avoidance steered toward places it has
 //! not been (our design; paper §VI only says the robot explores in discrete steps, and
-//! DESIGN §5 asks for some randomness so that 1000 stops cover the arena).
+//! some randomness is needed so that 1000 stops cover the arena).
 //!
 //! Each step the wheel speeds are Webots' Braitenberg response ([`WEBOTS_MATRIX`] on
 //! 1 − s/512), split into a forward part v and a turn ω, plus Gaussian jitter on each

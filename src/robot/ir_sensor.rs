@@ -1,4 +1,4 @@
-//! The IR proximity model, calibrated to the paper's Table I (DESIGN §3).
+//! The IR proximity model, calibrated to the paper's Table I (README, the simulator).
 //!
 //! Each sensor emits a cone of rays; ray k at angle α_k off the axis carries weight
 //! w_k = exp(−α_k²/2σ_c²) and, where it first meets a surface at distance d with

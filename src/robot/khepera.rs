@@ -1,4 +1,4 @@
-//! Khepera I body and sensor geometry (DESIGN §2).
+//! Khepera I body and sensor geometry (docs/FORMATS.md, sensor order).
 
 use crate::constants::{N_SENSORS, ROBOT_RADIUS_MM, SENSOR_DIRECTION_DEG, SENSOR_POSITION_DEG};
 use crate::robot::Pose;

@@ -1,6 +1,6 @@
 //! The true wheels of the simulated Khepera: systematic errors (unequal wheel
 //! diameters E_d, wrong wheelbase E_b) and stochastic slip, and the true motion they
-//! produce for one step of encoder counts (DESIGN §4, paper §III-B).
+//! produce for one step of encoder counts (paper §III-B; README, the simulator and odometry).
 //!
 //! The odometry ([`crate::odometry`]) sees only the encoder counts; this module is what
 //! the floor does with them. The two differ by exactly the errors named here.

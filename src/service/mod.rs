@@ -50,6 +50,9 @@ pub struct ServeConfig {
     pub token: Option<String>,
     /// Name the adapter and log each request.
     pub verbose: bool,
+    /// Host names the server answers to besides IP addresses and `localhost`
+    /// (`--allow-host`; a request whose `Host` names another is refused).
+    pub allow_hosts: Vec<String>,
 }
 
 /// The state shared by the HTTP handlers and the worker.

@@ -12,7 +12,7 @@ use crate::cli::map_args::MapArgs;
 use crate::ism::model_file::BUILTIN_MODELS;
 
 /// The keys a request may have.
-pub const OPTION_KEYS: [&str; 17] = [
+pub const OPTION_KEYS: [&str; 18] = [
     "fusion",
     "pim_k",
     "prior",
@@ -30,6 +30,7 @@ pub const OPTION_KEYS: [&str; 17] = [
     "size",
     "origin_mm",
     "extent_mm",
+    "max_memory",
 ];
 
 /// `map`'s options, parsed from a request's keys.
@@ -75,7 +76,7 @@ pub fn as_keys(msg: &str) -> String {
     let mut out = msg.to_string();
     // Longest first, so that `--repeat-mm` is not taken for `--repeats`' prefix.
     let mut keys: Vec<&str> = OPTION_KEYS.to_vec();
-    keys.extend(["backend", "max-memory"]);
+    keys.push("backend");
     keys.sort_by_key(|k| std::cmp::Reverse(k.len()));
     for k in keys {
         let flag = format!("--{}", k.replace('_', "-"));
@@ -153,6 +154,10 @@ impl MapRequest {
             format!("options: {}", as_keys(first))
         })?;
         let args = parsed.map;
+        // A network file does not go with the analytic model: refused now, not when
+        // the job runs.
+        args.load_model()
+            .map_err(|e| format!("options: {}", as_keys(&e.to_string())))?;
         // Check every value now (the grid of a map that follows the run is known only
         // with the run: that is checked when the job is queued).
         args.options(None)
@@ -183,10 +188,12 @@ fn kind(v: &Value) -> &'static str {
     }
 }
 
-/// Every option of `a` as JSON, defaults included.
+/// Every option of `a` as JSON, defaults included (`max_memory` only when it is not
+/// the default: it bounds the job, it does not change the map).
 pub fn normalise(a: &MapArgs) -> Value {
     let f = crate::pipeline::map_job::json_f32;
-    json!({
+    let analytic = a.ism == crate::ism::IsmKind::Analytic;
+    let mut v = json!({
         "fusion": a.fusion,
         "pim_k": f(a.pim_k),
         "prior": a.prior,
@@ -199,14 +206,53 @@ pub fn normalise(a: &MapArgs) -> Value {
         "repeat_counts": f(a.repeat_counts),
         "poses": a.poses,
         "ism": a.ism.as_str(),
-        // No model is the default one: the same map, the same id.
-        "model": a.model.as_ref().map_or_else(
-            || format!("builtin:{}", BUILTIN_MODELS[0].0),
-            |p| p.display().to_string()
-        ),
+        // No model is the default one: the same map, the same id. The analytic model
+        // takes none.
+        "model": if analytic {
+            Value::Null
+        } else {
+            a.model.as_ref().map_or_else(
+                || format!("builtin:{}", BUILTIN_MODELS[0].0),
+                |p| p.display().to_string(),
+            ).into()
+        },
         "cell_mm": f(a.cell_mm),
         "size": a.size,
         "origin_mm": a.origin_mm,
         "extent_mm": a.extent_mm,
-    })
+    });
+    if a.memory.max_memory != crate::limits::MemoryArg::default().max_memory {
+        v["max_memory"] = a.memory.max_memory.into();
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn analytic_requests_round_trip_and_a_model_with_them_is_refused() {
+        let r = MapRequest::parse(br#"{"ism": "analytic"}"#).unwrap();
+        assert!(r.normalised["model"].is_null());
+        let back = MapRequest::from_normalised(&r.normalised).unwrap();
+        assert_eq!(back.ism, crate::ism::IsmKind::Analytic);
+        assert!(back.load_model().is_ok());
+        let e = MapRequest::parse(br#"{"ism": "analytic", "model": "builtin:paper"}"#).unwrap_err();
+        assert!(e.contains("`model`") && e.contains("analytic"), "{e}");
+    }
+
+    #[test]
+    fn max_memory_is_a_key_and_bounds_the_job() {
+        let r = MapRequest::parse(br#"{"max_memory": "64MiB"}"#).unwrap();
+        assert_eq!(r.args.memory.max_memory, 64 << 20);
+        assert_eq!(r.normalised["max_memory"], 64u64 << 20);
+        let back = MapRequest::from_normalised(&r.normalised).unwrap();
+        assert_eq!(back.memory.max_memory, 64 << 20);
+        // The default is left out of the normalised form (the same id as before).
+        let d = MapRequest::parse(b"{}").unwrap();
+        assert!(d.normalised.get("max_memory").is_none());
+        let e = MapRequest::parse(br#"{"max_memory": "lots"}"#).unwrap_err();
+        assert!(e.contains("max_memory"), "{e}");
+    }
 }

@@ -99,6 +99,84 @@ fn bearer_ok(s: &Service, h: &HeaderMap) -> bool {
     token_matches(s, given.trim())
 }
 
+/// The host part of an authority (`host`, `host:port`, `[v6]:port`), lower-case.
+fn host_of(authority: &str) -> String {
+    let a = authority.trim();
+    let host = if let Some(rest) = a.strip_prefix('[') {
+        rest.split(']').next().unwrap_or("")
+    } else {
+        a.rsplit_once(':').map_or(a, |(h, port)| {
+            if port.chars().all(|c| c.is_ascii_digit()) {
+                h
+            } else {
+                a
+            }
+        })
+    };
+    host.trim_end_matches('.').to_ascii_lowercase()
+}
+
+/// Whether the `Host` header names this server: an IP address (no name to rebind),
+/// `localhost` (or a name under `.localhost`), or one of `allowed` (`--allow-host`).
+/// A request without `Host` (HTTP/1.0 clients) passes: browsers always send one.
+pub fn host_allowed(headers: &HeaderMap, allowed: &[String]) -> std::result::Result<(), String> {
+    let Some(v) = headers.get(header::HOST) else {
+        return Ok(());
+    };
+    let Ok(text) = v.to_str() else {
+        return Err("a Host header that is not text".into());
+    };
+    let host = host_of(text);
+    let ok = host.parse::<std::net::IpAddr>().is_ok()
+        || host == "localhost"
+        || host.ends_with(".localhost")
+        || allowed.iter().any(|a| host_of(a) == host);
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "Host {text:?} is not a name this server answers to"
+        ))
+    }
+}
+
+/// A state-changing request from a browser must come from this server's own page:
+/// its `Origin` (or, without one, its `Referer`) must name the authority in `Host`,
+/// and `Sec-Fetch-Site`, when sent, must say `same-origin` or `none` (every value of
+/// it). Clients that send none of these (curl, scripts) pass; the token still applies.
+pub fn same_origin(headers: &HeaderMap) -> std::result::Result<(), String> {
+    let text = |name: &str| headers.get(name).map(|v| v.to_str().unwrap_or("\u{fffd}"));
+    if let Some(site) = text("sec-fetch-site") {
+        let all_same = site.split(',').all(|v| {
+            let v = v.trim();
+            v.eq_ignore_ascii_case("same-origin") || v.eq_ignore_ascii_case("none")
+        });
+        if !all_same {
+            return Err(format!(
+                "a request from another site (Sec-Fetch-Site: {site})"
+            ));
+        }
+    }
+    let (what, source) = match (text("origin"), text("referer")) {
+        (Some(o), _) => ("Origin", o),
+        (None, Some(r)) => ("Referer", r),
+        (None, None) => return Ok(()),
+    };
+    // scheme://authority[/path]
+    let authority = source
+        .split_once("://")
+        .map(|(_, rest)| rest.split(['/', '?', '#']).next().unwrap_or(""));
+    let host = text("host").unwrap_or("");
+    match authority {
+        Some(a) if !a.is_empty() && !host.is_empty() && a.eq_ignore_ascii_case(host.trim()) => {
+            Ok(())
+        }
+        _ => Err(format!(
+            "a request from another origin ({what}: {source}, this server: {host})"
+        )),
+    }
+}
+
 fn unauthorised() -> Response {
     let mut r = ApiError(
         StatusCode::UNAUTHORIZED,
@@ -120,6 +198,21 @@ const DRAIN_BYTES: usize = 64 << 10;
 /// limit.
 async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
     s.metrics.add_request();
+    // DNS rebinding: a name the attacker controls, pointed at this machine, reaches
+    // the server with that name in Host. Only names this server answers to pass.
+    if let Err(why) = host_allowed(req.headers(), &s.config.allow_hosts) {
+        return refuse(
+            req,
+            ApiError(
+                StatusCode::MISDIRECTED_REQUEST,
+                format!(
+                    "{why} (this server answers to IP addresses, localhost and --allow-host names)"
+                ),
+            )
+            .into_response(),
+        )
+        .await;
+    }
     let mut _upload_permit = None;
     if req.method() == Method::POST {
         let declared = req
@@ -132,17 +225,12 @@ async fn guard(State(s): Shared, req: Request, next: Next) -> Response {
             return closing(too_large(&s).into_response());
         }
         // A page of another site posting through the operator's browser.
-        let cross_site = req
-            .headers()
-            .get("sec-fetch-site")
-            .and_then(|v| v.to_str().ok())
-            .is_some_and(|v| v.eq_ignore_ascii_case("cross-site"));
-        if cross_site {
+        if let Err(why) = same_origin(req.headers()) {
             return refuse(
                 req,
                 ApiError(
                     StatusCode::FORBIDDEN,
-                    "a cross-site request (Sec-Fetch-Site: cross-site): writes come from this server's page or from clients".into(),
+                    format!("{why}: writes come from this server's page or from clients that send no Origin"),
                 )
                 .into_response(),
             )
@@ -317,9 +405,8 @@ async fn run_file(State(s): Shared, Path(id): Path<String>) -> Result<Response, 
     if !s.store.has_run(&id) {
         return Err(not_found("run", &id));
     }
-    let bytes = tokio::fs::read(s.store.run_path(&id))
-        .await
-        .map_err(internal)?;
+    let store = s.store.clone();
+    let bytes = blocking(move || store.run_bytes(&id).map_err(internal)).await?;
     Ok(([(header::CONTENT_TYPE, "application/x-ndjson")], bytes).into_response())
 }
 
@@ -570,7 +657,7 @@ async fn send_file(
     }
     let path = path.join(file);
     // Streamed from the file (a map.npy can be tens of MB): never held whole.
-    match tokio::fs::File::open(&path).await {
+    match crate::service::store::open_regular(&path).map(tokio::fs::File::from_std) {
         Ok(f) => {
             let len = f.metadata().await.map(|m| m.len()).ok();
             let body = axum::body::Body::from_stream(tokio_util::io::ReaderStream::new(f));
@@ -610,4 +697,68 @@ async fn variant_file(
     Path((id, variant, file)): Path<(String, String, String)>,
 ) -> Result<Response, ApiError> {
     send_file(&s, &id, Some(&variant), &file).await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn headers(pairs: &[(&'static str, &'static str)]) -> HeaderMap {
+        let mut h = HeaderMap::new();
+        for (k, v) in pairs {
+            h.insert(*k, HeaderValue::from_static(v));
+        }
+        h
+    }
+
+    #[test]
+    fn hosts_are_ip_addresses_localhost_or_allowed_names() {
+        let allowed = vec!["Mapper.Lab".to_string()];
+        for (host, ok) in [
+            ("127.0.0.1:8080", true),
+            ("10.1.2.3", true),
+            ("[::1]:8080", true),
+            ("localhost", true),
+            ("LOCALHOST:9", true),
+            ("app.localhost:1", true),
+            ("mapper.lab:8080", true),
+            ("mapper.lab.", true),
+            ("evil.example", false),
+            ("127.0.0.1.nip.io:8080", false),
+            ("localhost.evil.example", false),
+        ] {
+            assert_eq!(
+                host_allowed(&headers(&[("host", host)]), &allowed).is_ok(),
+                ok,
+                "{host}"
+            );
+        }
+        assert!(host_allowed(&HeaderMap::new(), &[]).is_ok());
+    }
+
+    #[test]
+    fn writes_from_another_origin_are_refused() {
+        let h = |pairs| same_origin(&headers(pairs)).is_ok();
+        assert!(h(&[("host", "127.0.0.1:8080")]));
+        assert!(h(&[
+            ("host", "127.0.0.1:8080"),
+            ("origin", "http://127.0.0.1:8080")
+        ]));
+        assert!(h(&[
+            ("host", "localhost:8080"),
+            ("referer", "http://localhost:8080/x?y")
+        ]));
+        assert!(h(&[("host", "h:1"), ("sec-fetch-site", "none")]));
+        assert!(!h(&[
+            ("host", "127.0.0.1:8080"),
+            ("origin", "http://127.0.0.1:9090")
+        ]));
+        assert!(!h(&[("host", "127.0.0.1:8080"), ("origin", "null")]));
+        assert!(!h(&[("origin", "http://127.0.0.1:8080")]));
+        assert!(!h(&[
+            ("host", "h:1"),
+            ("sec-fetch-site", "same-origin, cross-site")
+        ]));
+        assert!(!h(&[("host", "h:1"), ("sec-fetch-site", "same-site")]));
+    }
 }

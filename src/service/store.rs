@@ -72,8 +72,50 @@ pub struct Store {
     root: PathBuf,
 }
 
+/// Opens a file of the data folder for reading, never through a symbolic link at
+/// `path` (`O_NOFOLLOW`) and only when it is a regular file (a FIFO opened without
+/// blocking and refused, a device refused): a planted link or special file is not
+/// served.
+pub fn open_regular(path: &Path) -> std::io::Result<std::fs::File> {
+    let mut o = std::fs::OpenOptions::new();
+    o.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        o.custom_flags(libc::O_NOFOLLOW | libc::O_NONBLOCK);
+    }
+    let f = o.open(path).map_err(|e| {
+        if e.raw_os_error() == Some(libc::ELOOP) {
+            std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "a symbolic link in the data folder: not followed",
+            )
+        } else {
+            e
+        }
+    })?;
+    let m = f.metadata()?;
+    if !m.is_file() {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            "not a regular file: not read",
+        ));
+    }
+    Ok(f)
+}
+
+/// The whole of a regular file of the data folder ([`open_regular`]).
+pub fn read_regular(path: &Path) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let mut f = open_regular(path).map_err(|e| Error::io(path, e))?;
+    let mut out = Vec::new();
+    f.read_to_end(&mut out).map_err(|e| Error::io(path, e))?;
+    Ok(out)
+}
+
 fn read_json(path: &Path) -> Result<Value> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8(read_regular(path)?)
+        .map_err(|_| Error::invalid(path, "not UTF-8 text"))?;
     serde_json::from_str(&text).map_err(|e| Error::invalid(path, format!("not valid JSON: {e}")))
 }
 
@@ -106,7 +148,9 @@ impl Store {
 
     /// Whether a run exists.
     pub fn has_run(&self, id: &str) -> bool {
-        is_id(id) && self.root.join("runs").join(format!("{id}.json")).is_file()
+        is_id(id)
+            && std::fs::symlink_metadata(self.root.join("runs").join(format!("{id}.json")))
+                .is_ok_and(|m| m.is_file())
     }
 
     /// Stores a run: the log first, then its summary (which marks it present).
@@ -117,8 +161,7 @@ impl Store {
 
     /// A run's log bytes.
     pub fn run_bytes(&self, id: &str) -> Result<Vec<u8>> {
-        let p = self.run_path(id);
-        std::fs::read(&p).map_err(|e| Error::io(&p, e))
+        read_regular(&self.run_path(id))
     }
 
     /// Every run's summary (with its `id`), oldest first.

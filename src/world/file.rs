@@ -49,7 +49,7 @@ impl<'de, const N: usize> Deserialize<'de> for Exact<N> {
 pub const DEFAULT_WALL_THICKNESS_MM: f64 = 10.0;
 /// Built-in materials: name, reflectivity relative to wood. Polystyrene's value (1.7) is
 /// our choice, set so that the simulator's sensor 5 at 40 mm reads about Table II's
-/// 706.5 where wood reads about 290 (DESIGN §3).
+/// 706.5 where wood reads about 290 (README, the simulator).
 pub const BUILTIN_MATERIALS: [(&str, f64); 2] = [("wood", 1.0), ("polystyrene", 1.7)];
 
 #[cfg(feature = "world-files")]

@@ -9,7 +9,7 @@ use super::gaps::{closest_points, scan_facing, FacingRule, CREVICE_MAX_MM};
 use crate::eval::reachable::flood;
 use crate::world::ShapeKind;
 
-/// Clearance of the reachable space, mm (DESIGN: the robot's radius plus a hair).
+/// Clearance of the reachable space, mm (the robot's radius plus a hair).
 pub(crate) const CLEARANCE_MM: f64 = 30.0;
 /// Cell of the reachable-space raster, mm.
 pub(crate) const CELL_MM: f64 = 5.0;
