@@ -321,30 +321,118 @@ pub fn parse_bytes(s: &str) -> std::result::Result<u64, String> {
     Ok(b as u64)
 }
 
-/// Reads a whole file (world, model, calibration, metrics) as text, refusing one
-/// larger than [`MAX_INPUT_FILE_BYTES`] before reading past the limit (so `/dev/zero`
-/// or a huge file cannot eat the memory). Errors name the file.
-pub fn read_text_file(path: &Path) -> Result<String> {
-    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+/// Largest manifest or batch summary file, bytes (read whole).
+pub const MAX_LIST_FILE_BYTES: u64 = 1 << 30;
+
+/// What a file is, in words, for messages (`a FIFO`, `a folder`, …).
+fn kind_of(m: &std::fs::Metadata) -> &'static str {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::FileTypeExt;
+        let t = m.file_type();
+        if t.is_fifo() {
+            return "a FIFO (named pipe)";
+        }
+        if t.is_char_device() {
+            return "a character device";
+        }
+        if t.is_block_device() {
+            return "a block device";
+        }
+        if t.is_socket() {
+            return "a socket";
+        }
+    }
+    if m.is_dir() {
+        "a folder"
+    } else {
+        "not a regular file"
+    }
+}
+
+/// Opens an input file for reading. Without `streams`, only a regular file (after
+/// symbolic links) is opened: a FIFO is opened without blocking and refused, a device
+/// or folder refused, each naming what it is, so a job never waits on a pipe with no
+/// writer. With `streams` (inputs documented to take a pipe, e.g. `fuse --log`), FIFOs
+/// and character devices are read too (the callers bound the bytes).
+pub fn open_input(path: &Path, streams: bool) -> Result<std::fs::File> {
+    let mut o = std::fs::OpenOptions::new();
+    o.read(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        o.custom_flags(libc::O_NONBLOCK);
+    }
+    let f = o.open(path).map_err(|e| Error::io(path, e))?;
+    let m = f.metadata().map_err(|e| Error::io(path, e))?;
+    if !m.is_file() {
+        #[cfg(unix)]
+        let stream = {
+            use std::os::unix::fs::FileTypeExt;
+            m.file_type().is_fifo() || m.file_type().is_char_device()
+        };
+        #[cfg(not(unix))]
+        let stream = false;
+        if !(streams && stream) {
+            return Err(Error::invalid(
+                path,
+                format!("is {}: expected a regular file", kind_of(&m)),
+            ));
+        }
+    }
+    #[cfg(unix)]
+    {
+        // Blocking reads from here on (a pipe's writer may be slower than us).
+        use std::os::unix::io::AsRawFd;
+        // SAFETY: fcntl on a descriptor this `File` owns.
+        unsafe {
+            let fd = f.as_raw_fd();
+            let flags = libc::fcntl(fd, libc::F_GETFL);
+            if flags >= 0 {
+                libc::fcntl(fd, libc::F_SETFL, flags & !libc::O_NONBLOCK);
+            }
+        }
+    }
+    Ok(f)
+}
+
+/// Reads a whole regular file ([`open_input`]) of at most `max_bytes`, refusing a
+/// larger one before reading past the limit. `what` names the kind of file in the
+/// message. Errors name the file.
+pub fn read_input(path: &Path, max_bytes: u64, what: &str) -> Result<Vec<u8>> {
+    let f = open_input(path, false)?;
     let mut buf = Vec::new();
-    f.take(MAX_INPUT_FILE_BYTES + 1)
+    f.take(max_bytes.saturating_add(1))
         .read_to_end(&mut buf)
         .map_err(|e| Error::io(path, e))?;
-    if buf.len() as u64 > MAX_INPUT_FILE_BYTES {
+    if buf.len() as u64 > max_bytes {
         return Err(Error::invalid(
             path,
             format!(
-                "larger than the limit of {} for this kind of file (a fixed limit of gridfuse)",
-                human(MAX_INPUT_FILE_BYTES)
+                "larger than the limit of {} for {what} (a fixed limit of gridfuse)",
+                human(max_bytes)
             ),
         ));
     }
-    String::from_utf8(buf).map_err(|e| {
+    Ok(buf)
+}
+
+/// [`read_input`] as UTF-8 text.
+pub fn read_input_text(path: &Path, max_bytes: u64, what: &str) -> Result<String> {
+    String::from_utf8(read_input(path, max_bytes, what)?).map_err(|e| {
         Error::invalid(
             path,
             format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
         )
     })
+}
+
+/// Reads a whole file (world, model, calibration, metrics) as text: a regular file
+/// of at most [`MAX_INPUT_FILE_BYTES`], refused before reading past the limit (so
+/// `/dev/zero`, a FIFO or a huge file cannot hang the program or eat the memory).
+/// Errors name the file.
+pub fn read_text_file(path: &Path) -> Result<String> {
+    read_input_text(path, MAX_INPUT_FILE_BYTES, "this kind of file")
 }
 
 #[cfg(test)]

@@ -338,6 +338,94 @@ fn shards_together_equal_one_unsharded_run() {
         csv(&s.join("summary.csv")),
         csv(&d.join("whole/summary.csv"))
     );
+    // Checked against the manifest: the same.
+    let o = gridfuse_in(d, &["batch-merge", "sharded", "--manifest", "m.jsonl"], &[]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o));
+    // A tampered shard is named, with the first difference, and nothing merges.
+    let shard1 = s.join("summary-shard-1-of-3.jsonl");
+    let kept = std::fs::read(&shard1).unwrap();
+    let tampered: [(&str, Vec<u8>); 2] = [
+        ("emptied", Vec::new()),
+        (
+            "another shard's rows appended",
+            [
+                kept.clone(),
+                std::fs::read(s.join("summary-shard-0-of-3.jsonl")).unwrap(),
+            ]
+            .concat(),
+        ),
+    ];
+    for (what, bytes) in tampered {
+        std::fs::write(&shard1, bytes).unwrap();
+        let o = gridfuse_in(d, &["batch-merge", "sharded"], &[]);
+        assert_eq!(o.status.code(), Some(1), "{what}: {}", text(&o));
+        assert!(
+            text(&o).contains("summary-shard-1-of-3.jsonl"),
+            "{what}: {}",
+            text(&o)
+        );
+    }
+    // A summary that is a FIFO or a link to /dev/zero: refused at once.
+    std::fs::remove_file(&shard1).unwrap();
+    assert!(Command::new("mkfifo")
+        .arg(&shard1)
+        .status()
+        .unwrap()
+        .success());
+    let o = gridfuse_in(d, &["batch-merge", "sharded"], &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("FIFO"), "{}", text(&o));
+    std::fs::remove_file(&shard1).unwrap();
+    std::os::unix::fs::symlink("/dev/zero", &shard1).unwrap();
+    let o = gridfuse_in(d, &["batch-merge", "sharded"], &[]);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    assert!(text(&o).contains("character device"), "{}", text(&o));
+}
+
+#[test]
+fn a_job_whose_log_is_a_fifo_fails_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    assert!(Command::new("mkfifo")
+        .arg(d.join("pipe.jsonl"))
+        .status()
+        .unwrap()
+        .success());
+    std::fs::write(
+        d.join("m.jsonl"),
+        format!(
+            "{}\n{}\n",
+            r#"{"id": "pipe", "log": "pipe.jsonl", "variants": [{"cell_mm": 4}]}"#,
+            sim_job("ok", 3, r#"[{"cell_mm": 4}]"#)
+        ),
+    )
+    .unwrap();
+    let t0 = Instant::now();
+    let o = gridfuse_in(
+        d,
+        &[
+            "batch",
+            "--manifest",
+            "m.jsonl",
+            "--backend",
+            "cpu",
+            "--out",
+            "out",
+        ],
+        &[],
+    );
+    assert!(
+        t0.elapsed() < Duration::from_secs(120),
+        "the batch waited on the FIFO"
+    );
+    let rows = read_jsonl(&d.join("out/summary.jsonl")).unwrap();
+    let pipe = rows.iter().find(|r| r.id == "pipe").unwrap();
+    assert_eq!(pipe.status, Status::Failed, "{}", text(&o));
+    assert!(
+        pipe.error.as_deref().unwrap_or("").contains("FIFO"),
+        "{pipe:?}"
+    );
+    assert!(rows.iter().any(|r| r.id == "ok" && r.status == Status::Ok));
 }
 
 #[test]

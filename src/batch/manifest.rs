@@ -368,7 +368,8 @@ impl Manifest {
     /// Reads and checks a manifest: TOML when the file name ends in `.toml`, else
     /// JSON Lines. Ids must be unique.
     pub fn load(path: &Path) -> Result<Manifest> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let text =
+            crate::limits::read_input_text(path, crate::limits::MAX_LIST_FILE_BYTES, "a manifest")?;
         Manifest::parse(&text, path)
     }
 

@@ -350,7 +350,7 @@ impl BatchRunner {
         let (log, log_file, log_bytes, world) = match &spec.source {
             JobSource::Log { log, world } => {
                 let (l, bytes) =
-                    RunLog::load_with_bytes(log, crate::limits::MemoryBudget::default())
+                    RunLog::load_file_with_bytes(log, crate::limits::MemoryBudget::default())
                         .map_err(|e| e.to_string())?;
                 let w = match world {
                     Some(p) => Some(World::load_or_builtin(Some(p)).map_err(|e| e.to_string())?),

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
+use crate::batch::manifest::Manifest;
 use crate::batch::shard::Shard;
 use crate::{Error, Result};
 
@@ -311,7 +312,8 @@ pub fn remove_stale_temporaries(dir: &Path, stem: &str) {
 
 /// Reads a `summary*.jsonl` file.
 pub fn read_jsonl(path: &Path) -> Result<Vec<SummaryRow>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text =
+        crate::limits::read_input_text(path, crate::limits::MAX_LIST_FILE_BYTES, "a summary")?;
     let mut rows = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if line.trim().is_empty() {
@@ -325,6 +327,84 @@ pub fn read_jsonl(path: &Path) -> Result<Vec<SummaryRow>> {
         })?);
     }
     Ok(rows)
+}
+
+/// Checks one shard's summary rows: every row is a job of the shard, no (job,
+/// variant, map) twice, as many rows and jobs as its `.done` marker says (when it says),
+/// and — given the manifest — exactly the shard's jobs × variants. An error names the
+/// summary and the first difference.
+fn check_shard_rows(
+    path: &Path,
+    marker: &Path,
+    shard: Shard,
+    rows: &[SummaryRow],
+    manifest: Option<&Manifest>,
+) -> Result<()> {
+    let bad = |msg: String| Err(Error::invalid(path, msg));
+    let mut seen = std::collections::BTreeSet::new();
+    for r in rows {
+        if !shard.owns(r.job) {
+            return bad(format!(
+                "row of job {} ({}) is not a job of shard {shard} (jobs {}, {} + {}, …): another shard's rows?",
+                r.job, r.id, shard.index, shard.index, shard.count
+            ));
+        }
+        if !seen.insert((r.job, r.variant_index, r.map.clone())) {
+            return bad(format!(
+                "job {} ({}) variant {} map {} appears twice",
+                r.job,
+                r.id,
+                r.variant,
+                r.map.as_deref().unwrap_or("-")
+            ));
+        }
+    }
+    let jobs: std::collections::BTreeSet<usize> = rows.iter().map(|r| r.job).collect();
+    let text = crate::limits::read_input_text(marker, 1 << 20, "a shard marker")?;
+    let m: Value = serde_json::from_str(&text)
+        .map_err(|e| Error::invalid(marker, format!("not valid JSON: {e}")))?;
+    if let Some(want) = m.get("rows").and_then(Value::as_u64) {
+        if rows.len() as u64 != want {
+            return bad(format!(
+                "{} rows, but the shard wrote {want} ({})",
+                rows.len(),
+                marker.display()
+            ));
+        }
+    }
+    if let Some(want) = m.get("jobs").and_then(Value::as_u64) {
+        if jobs.len() as u64 != want {
+            return bad(format!(
+                "rows of {} jobs, but the shard went through {want} ({})",
+                jobs.len(),
+                marker.display()
+            ));
+        }
+    }
+    if let Some(man) = manifest {
+        let want: std::collections::BTreeSet<(usize, usize)> = man
+            .jobs
+            .iter()
+            .filter(|j| shard.owns(j.index))
+            .flat_map(|j| (0..j.variants.len()).map(move |v| (j.index, v)))
+            .collect();
+        let got: std::collections::BTreeSet<(usize, usize)> =
+            rows.iter().map(|r| (r.job, r.variant_index)).collect();
+        if let Some((j, v)) = want.difference(&got).next() {
+            return bad(format!(
+                "no row for job {j} ({}) variant {v} of {}",
+                man.jobs[*j].id,
+                man.path.display()
+            ));
+        }
+        if let Some((j, v)) = got.difference(&want).next() {
+            return bad(format!(
+                "a row for job {j} variant {v}, which {} does not have",
+                man.path.display()
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// What [`merge_shards`] found and wrote.
@@ -343,7 +423,7 @@ pub struct MergeReport {
 /// Joins the shards' summaries in `dir` (`summary-shard-I-of-N.jsonl`, every I of
 /// one N) into `summary.jsonl` and `summary.csv`, in manifest order. A missing
 /// shard, or shards of different N, is an error.
-pub fn merge_shards(dir: &Path) -> Result<MergeReport> {
+pub fn merge_shards(dir: &Path, manifest: Option<&Manifest>) -> Result<MergeReport> {
     let mut found: BTreeMap<usize, BTreeMap<usize, PathBuf>> = BTreeMap::new();
     let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
     for e in entries {
@@ -410,8 +490,12 @@ pub fn merge_shards(dir: &Path) -> Result<MergeReport> {
         ));
     }
     let mut rows = Vec::new();
-    for p in files.values() {
-        rows.extend(read_jsonl(p)?);
+    for (&i, p) in &files {
+        let shard = Shard { index: i, count: n };
+        let got = read_jsonl(p)?;
+        let marker = dir.join(format!("{}.done", Shard::summary_stem(Some(shard))));
+        check_shard_rows(p, &marker, shard, &got, manifest)?;
+        rows.extend(got);
     }
     sort_rows(&mut rows);
     write_summary(dir, "summary", &rows)?;
@@ -483,7 +567,7 @@ mod tests {
             &[row(1, Status::Ok), row(3, Status::Failed)],
         )
         .unwrap();
-        let e = merge_shards(dir.path()).unwrap_err().to_string();
+        let e = merge_shards(dir.path(), None).unwrap_err().to_string();
         assert!(e.contains("summary-shard-0-of-2.jsonl"), "{e}");
         write_summary(
             dir.path(),
@@ -493,10 +577,10 @@ mod tests {
         .unwrap();
         // Both summaries, but shard 0 was killed midway: no marker.
         std::fs::write(dir.path().join("summary-shard-1-of-2.done"), "{}").unwrap();
-        let e = merge_shards(dir.path()).unwrap_err().to_string();
+        let e = merge_shards(dir.path(), None).unwrap_err().to_string();
         assert!(e.contains("summary-shard-0-of-2.done"), "{e}");
         std::fs::write(dir.path().join("summary-shard-0-of-2.done"), "{}").unwrap();
-        let r = merge_shards(dir.path()).unwrap();
+        let r = merge_shards(dir.path(), None).unwrap();
         assert_eq!((r.shards, r.rows, r.failed), (2, 4, 1));
         let merged = read_jsonl(&dir.path().join("summary.jsonl")).unwrap();
         assert_eq!(
@@ -504,6 +588,57 @@ mod tests {
             [0, 1, 2, 3]
         );
         write_summary(dir.path(), "summary-shard-0-of-3", &[row(0, Status::Ok)]).unwrap();
-        assert!(merge_shards(dir.path()).is_err());
+        assert!(merge_shards(dir.path(), None).is_err());
+    }
+
+    #[test]
+    fn merge_refuses_tampered_shards() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let marker = |i: usize, jobs: usize, rows: usize| {
+            std::fs::write(
+                d.join(format!("summary-shard-{i}-of-2.done")),
+                format!("{{\"jobs\": {jobs}, \"failed\": 0, \"rows\": {rows}}}"),
+            )
+            .unwrap()
+        };
+        write_summary(
+            d,
+            "summary-shard-0-of-2",
+            &[row(0, Status::Ok), row(2, Status::Ok)],
+        )
+        .unwrap();
+        write_summary(d, "summary-shard-1-of-2", &[row(1, Status::Ok)]).unwrap();
+        marker(0, 2, 2);
+        marker(1, 1, 1);
+        assert_eq!(merge_shards(d, None).unwrap().rows, 3);
+        // An emptied summary.
+        write_summary(d, "summary-shard-1-of-2", &[]).unwrap();
+        let e = merge_shards(d, None).unwrap_err().to_string();
+        assert!(
+            e.contains("summary-shard-1-of-2.jsonl") && e.contains("0 rows"),
+            "{e}"
+        );
+        // Another shard's rows appended.
+        write_summary(
+            d,
+            "summary-shard-1-of-2",
+            &[row(1, Status::Ok), row(2, Status::Ok)],
+        )
+        .unwrap();
+        let e = merge_shards(d, None).unwrap_err().to_string();
+        assert!(
+            e.contains("job 2") && e.contains("not a job of shard 1/2"),
+            "{e}"
+        );
+        // A row twice.
+        write_summary(
+            d,
+            "summary-shard-1-of-2",
+            &[row(1, Status::Ok), row(1, Status::Ok)],
+        )
+        .unwrap();
+        let e = merge_shards(d, None).unwrap_err().to_string();
+        assert!(e.contains("twice"), "{e}");
     }
 }

@@ -134,8 +134,10 @@ pub fn run(a: Args) -> Result<i32> {
     crate::output::write_bytes(
         &done_marker,
         format!(
-            "{{\"jobs\": {}, \"failed\": {}}}\n",
-            report.jobs, report.jobs_failed
+            "{{\"jobs\": {}, \"failed\": {}, \"rows\": {}}}\n",
+            report.jobs,
+            report.jobs_failed,
+            report.rows.len()
         )
         .as_bytes(),
     )?;

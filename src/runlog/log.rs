@@ -295,7 +295,15 @@ impl RunLog {
             let stdin = std::io::stdin();
             return RunLog::read_limited(stdin.lock(), Path::new("(standard input)"), budget, true);
         }
-        let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+        let f = crate::limits::open_input(path, true)?;
+        RunLog::read_limited(BufReader::new(f), path, budget, true)
+    }
+
+    /// [`RunLog::load_with_bytes`] for a log that must be a regular file (a batch
+    /// job's): a FIFO, device or folder is refused at once, naming what it is, instead
+    /// of waiting for a writer.
+    pub fn load_file_with_bytes(path: &Path, budget: MemoryBudget) -> Result<(RunLog, Vec<u8>)> {
+        let f = crate::limits::open_input(path, false)?;
         RunLog::read_limited(BufReader::new(f), path, budget, true)
     }
 
