@@ -906,15 +906,19 @@ fn only_folders_gridfuse_wrote_are_replaced() {
         fs::read(tmp.path().join("o/metrics.json")).unwrap(),
         b"{\"edited\": true}"
     );
-    // An output written before manifests existed (run.jsonl and map files only).
-    let legacy = tmp.path().join("legacy");
-    fs::create_dir_all(legacy.join("bayes")).unwrap();
+    // A folder of the user's without a manifest is never taken for an output, even
+    // when its files are named as an output's: nothing in it is touched.
+    let user = tmp.path().join("thesis-work");
+    fs::create_dir_all(user.join("thesis")).unwrap();
     for f in ["run.jsonl", "map.png", "metrics.json"] {
-        fs::write(legacy.join(f), b"x").unwrap();
+        fs::write(user.join(f), b"x").unwrap();
     }
-    fs::write(legacy.join("bayes/map.npy"), b"x").unwrap();
-    assert_eq!(fuse("legacy").code, 0);
-    assert!(legacy.join(".gridfuse-manifest.json").is_file());
+    fs::write(user.join("thesis/map.npy"), b"chapter 3").unwrap();
+    let o = fuse("thesis-work");
+    assert_eq!(o.code, 1);
+    assert!(o.stderr.contains("no gridfuse manifest"), "{}", o.stderr);
+    assert_eq!(fs::read(user.join("thesis/map.npy")).unwrap(), b"chapter 3");
+    assert!(!user.join(".gridfuse-manifest.json").exists());
 }
 
 /// Hostile inputs kept as files (tests/fixtures/issue10/): each is refused by

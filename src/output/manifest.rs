@@ -19,19 +19,6 @@ pub const MANIFEST_FILE: &str = ".gridfuse-manifest.json";
 /// Its `format` value.
 pub const MANIFEST_FORMAT: &str = "gridfuse-outputs/1";
 
-/// Files an output folder written before manifests existed may hold (with its
-/// `run.jsonl`): accepted as gridfuse's own when nothing else is there.
-const LEGACY_TOP: [&str; 7] = [
-    "map.png",
-    "map.pgm",
-    "map.yaml",
-    "map.npy",
-    "metrics.json",
-    "run.jsonl",
-    "maps.png",
-];
-const LEGACY_SUB: [&str; 5] = ["map.png", "map.pgm", "map.yaml", "map.npy", "metrics.json"];
-
 /// One file gridfuse wrote.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct ManifestEntry {
@@ -198,9 +185,9 @@ fn refuse(dir: &Path, what: String) -> Error {
 }
 
 /// May gridfuse replace the existing folder `dir`? Yes when it is empty, or holds only
-/// files its manifest lists with unchanged sizes and contents (an output written
-/// before manifests existed: only the files such an output holds, and its
-/// `run.jsonl`). Otherwise an error naming the first file in the way.
+/// files its manifest lists with unchanged sizes and contents. A folder without a
+/// manifest is never taken for an output (whatever its files are named). Otherwise an
+/// error naming the first file in the way.
 pub fn check_replaceable(dir: &Path) -> Result<()> {
     let mut found = Vec::new();
     walk(dir, "", &mut found)?;
@@ -247,31 +234,13 @@ pub fn check_replaceable(dir: &Path) -> Result<()> {
             }
             Ok(())
         }
-        None => {
-            if !dir.join("run.jsonl").is_file() {
-                return Err(refuse(
-                    dir,
-                    "it exists and is not a gridfuse output folder (no manifest, no run.jsonl)"
-                        .into(),
-                ));
-            }
-            for (rel, kind) in &found {
-                let parts: Vec<&str> = rel.split('/').collect();
-                let ok = match (kind, parts.as_slice()) {
-                    (Found::File, [name]) => LEGACY_TOP.contains(name),
-                    (Found::Dir, [_]) => true,
-                    (Found::File, [_, name]) => LEGACY_SUB.contains(name),
-                    _ => false,
-                };
-                if !ok {
-                    return Err(refuse(
-                        dir,
-                        format!("it holds {rel}, which gridfuse did not write"),
-                    ));
-                }
-            }
-            Ok(())
-        }
+        None => Err(refuse(
+            dir,
+            format!(
+                "it holds {} and no gridfuse manifest (.gridfuse-manifest.json): it is not a gridfuse output folder",
+                found[0].0
+            ),
+        )),
     }
 }
 
