@@ -81,6 +81,7 @@ pub mod robot;
 pub mod runlog;
 #[cfg(feature = "serve")]
 pub mod service;
+pub mod strict_json;
 pub mod world;
 
 pub use error::{Error, Result};

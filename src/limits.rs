@@ -295,6 +295,56 @@ pub fn human(bytes: u64) -> String {
     format!("{v:.1} {}", UNITS[u])
 }
 
+/// Largest map cell edge, mm (10 m: a cell larger than any world a Khepera maps).
+pub const MAX_CELL_MM: f32 = 10_000.0;
+
+/// A command-line number (`f64`): finite, and written so (`nan`, `inf` refused; a
+/// value beyond f64's range, which Rust reads as infinity, too). For clap's
+/// `value_parser`, so that a bad value exits with status 2 like any unparsable one.
+pub fn parse_finite_f64(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("{s:?} is not a number"))?;
+    if !v.is_finite() {
+        return Err(
+            if s.trim().to_ascii_lowercase().contains("inf") || v.is_nan() {
+                format!("{s:?} is not a finite number")
+            } else {
+                format!("{s} is beyond the range of numbers gridfuse reads (±1.8e308)")
+            },
+        );
+    }
+    Ok(v)
+}
+
+/// [`parse_finite_f64`] for an `f32` option: also refused when beyond f32's range
+/// (±3.4e38), instead of being read as infinity.
+pub fn parse_finite_f32(s: &str) -> std::result::Result<f32, String> {
+    let v = parse_finite_f64(s)?;
+    let f = v as f32;
+    if !f.is_finite() {
+        return Err(format!(
+            "{} is beyond the range of this option's 32-bit numbers (±3.4e38)",
+            num(v)
+        ));
+    }
+    Ok(f)
+}
+
+/// A cell edge, mm: finite, > 0 and at most [`MAX_CELL_MM`].
+pub fn parse_cell_mm(s: &str) -> std::result::Result<f32, String> {
+    let v = parse_finite_f32(s)?;
+    if !(v > 0.0 && v <= MAX_CELL_MM) {
+        return Err(format!(
+            "a cell edge must be in (0, {}] mm, got {}",
+            num32(MAX_CELL_MM),
+            num32(v)
+        ));
+    }
+    Ok(v)
+}
+
 /// Parses a size: a number of bytes with an optional unit K, M, G, T (powers of 1024;
 /// `KiB`, `KB`, `k` and so on are the same), e.g. `4GiB`, `512M`, `1.5G`, `100000`.
 pub fn parse_bytes(s: &str) -> std::result::Result<u64, String> {

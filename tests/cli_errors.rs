@@ -131,3 +131,193 @@ fn world_png_renders_the_ground_truth() {
     assert!(img.get(200, 10).unwrap() < 50);
     assert!(img.get(100, 300).unwrap() > 200);
 }
+
+/// Values clap or a value parser cannot read exit with 2, naming the option; numbers
+/// are echoed short, never as "inf" for a finite input; nonsense that parses exits 1.
+#[test]
+fn unreadable_values_exit_2_and_nonsense_exits_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let log = dir.path().join("l.jsonl");
+    std::fs::write(
+        &log,
+        "{\"format\": \"gridfuse-log/1\"}\n{\"stop\": 0, \"odom_pose\": [0, 0, 0], \"sensors\": [0,0,0,0,0,0,0,0]}\n",
+    )
+    .unwrap();
+    let l = log.to_str().unwrap();
+    let out = dir.path().join("o");
+    let o = out.to_str().unwrap();
+    let z = dir.path().join("z.png");
+    let zp = z.to_str().unwrap();
+    let cases: Vec<(Vec<&str>, i32, &str)> = vec![
+        (
+            vec!["fuse", "--log", l, "--out", o, "--fusion", "bogus"],
+            2,
+            "--fusion",
+        ),
+        (
+            vec!["fuse", "--log", l, "--out", o, "--size", "axb"],
+            2,
+            "--size",
+        ),
+        (
+            vec!["fuse", "--log", l, "--out", o, "--cell-mm", "abc"],
+            2,
+            "--cell-mm",
+        ),
+        (
+            vec!["fuse", "--log", l, "--out", o, "--cell-mm", "1e300"],
+            2,
+            "1e300",
+        ),
+        (
+            vec!["fuse", "--log", l, "--out", o, "--cell-mm", "1e20"],
+            2,
+            "1e20",
+        ),
+        (
+            vec!["fuse", "--log", l, "--out", o, "--cell-mm", "nan"],
+            2,
+            "finite",
+        ),
+        (
+            vec!["fuse", "--log", l, "--out", o, "--eps", "inf"],
+            2,
+            "finite",
+        ),
+        (
+            vec!["batch", "--manifest", l, "--out", o, "--shard", "a/b"],
+            2,
+            "--shard",
+        ),
+        (
+            vec![
+                "local-maps",
+                "--sensors",
+                "0,0,0,0,0,0,0,0",
+                "--heading-deg",
+                "nan",
+                "--out",
+                zp,
+            ],
+            2,
+            "finite",
+        ),
+        (
+            vec![
+                "local-maps",
+                "--sensors",
+                "0,0,0,0,0,0,0,0",
+                "--heading-deg",
+                "inf",
+                "--out",
+                zp,
+            ],
+            2,
+            "finite",
+        ),
+        (
+            vec![
+                "local-maps",
+                "--sensors",
+                "0,0,0,0,0,0,0,0",
+                "--heading-deg",
+                "1e300",
+                "--out",
+                zp,
+            ],
+            1,
+            "1e300",
+        ),
+    ];
+    for (args, code, says) in cases {
+        let (c, _, err) = gridfuse(&args);
+        assert_eq!(c, code, "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
+        assert!(!err.contains("got inf"), "{args:?}: {err}");
+        assert!(err.len() < 600, "{args:?}: a long message: {err}");
+    }
+    assert!(!out.exists() && !z.exists());
+}
+
+/// Logs whose units or keys say one thing and mean another are refused, naming the
+/// line, the field and the unit.
+#[test]
+fn logs_with_doubtful_units_or_repeated_keys_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let stop = |pose: &str| {
+        format!("{{\"stop\": 0, \"odom_pose\": {pose}, \"sensors\": [0,0,0,0,0,0,0,0]}}")
+    };
+    let cases = [
+        (
+            "m_only",
+            format!("{{\"format\": \"gridfuse-log/1\", \"length_unit\": \"m\"}}\n{}\n", stop("[0.1, 0.2, 1.0]")),
+            ":1: angle_unit:",
+        ),
+        (
+            "rad_only",
+            format!("{{\"format\": \"gridfuse-log/1\", \"angle_unit\": \"rad\"}}\n{}\n", stop("[100, 200, 1.0]")),
+            ":1: length_unit:",
+        ),
+        (
+            "degrees_under_rad",
+            format!(
+                "{{\"format\": \"gridfuse-log/1\", \"length_unit\": \"m\", \"angle_unit\": \"rad\"}}\n{}\n",
+                stop("[0.1, 0.2, 90.0]")
+            ),
+            "\"deg\"",
+        ),
+        (
+            "mm_under_m",
+            format!(
+                "{{\"format\": \"gridfuse-log/1\", \"length_unit\": \"m\", \"angle_unit\": \"rad\"}}\n{}\n",
+                stop("[1696.95, 200, 0.5]")
+            ),
+            "\"mm\"",
+        ),
+        (
+            "repeated_key",
+            "{\"format\": \"gridfuse-log/1\"}\n{\"stop\": 0, \"odom_pose\": [0, 0, 0], \"odom_pose\": [5, 5, 5], \"sensors\": [0,0,0,0,0,0,0,0]}\n"
+                .to_string(),
+            "appears twice",
+        ),
+    ];
+    for (name, text, says) in cases {
+        let log = dir.path().join(format!("{name}.jsonl"));
+        std::fs::write(&log, text).unwrap();
+        let out = dir.path().join(name);
+        let (c, _, err) = gridfuse(&[
+            "fuse",
+            "--log",
+            log.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert_eq!(c, 1, "{name}: {err}");
+        assert!(
+            err.contains(&format!("{name}.jsonl")) && err.contains(says),
+            "{name}: {err}"
+        );
+        assert!(!out.exists(), "{name}");
+    }
+    // Batch ids that differ only in case would share a folder on some disks.
+    let m = dir.path().join("m.jsonl");
+    std::fs::write(
+        &m,
+        "{\"id\": \"A\", \"world\": \"builtin:four_boxes\", \"stops\": 5}\n{\"id\": \"a\", \"world\": \"builtin:four_boxes\", \"stops\": 5}\n",
+    )
+    .unwrap();
+    let (c, _, err) = gridfuse(&[
+        "batch",
+        "--manifest",
+        m.to_str().unwrap(),
+        "--out",
+        dir.path().join("b").to_str().unwrap(),
+    ]);
+    assert_eq!(c, 1, "{err}");
+    assert!(
+        err.contains("m.jsonl:2: id:") && err.contains("case"),
+        "{err}"
+    );
+}

@@ -386,12 +386,23 @@ impl Manifest {
         let mut ids = std::collections::BTreeMap::new();
         for (index, (line, obj)) in objects.into_iter().enumerate() {
             let job = parse_job(&obj, index, line, path, &dir)?;
-            if let Some(first) = ids.insert(job.id.clone(), line) {
+            // Ids name folders: unique ignoring case, as on a case-insensitive disk.
+            if let Some((first, other)) =
+                ids.insert(job.id.to_ascii_lowercase(), (line, job.id.clone()))
+            {
+                let how = if other == job.id {
+                    String::new()
+                } else {
+                    format!(" ({other:?}: ids must differ in more than case, they name folders)")
+                };
                 return Err(Error::parse(
                     path,
                     line,
                     "id",
-                    format!("{:?} is already the id of the job on line {first}", job.id),
+                    format!(
+                        "{:?} is already the id of the job on line {first}{how}",
+                        job.id
+                    ),
                 ));
             }
             jobs.push(job);
@@ -414,7 +425,7 @@ fn json_lines_jobs(text: &str, path: &Path) -> Result<Vec<(usize, Map<String, Va
         if t.is_empty() || t.starts_with('#') {
             continue;
         }
-        match serde_json::from_str::<Value>(t) {
+        match crate::strict_json::from_str(t) {
             Ok(Value::Object(m)) => out.push((line, m)),
             Ok(v) => {
                 return Err(Error::parse(

@@ -41,7 +41,9 @@ pub struct Args {
     /// Run shard I of N (every N-th job from job I, counted from 0). Default: from
     /// SLURM_ARRAY_TASK_ID / SLURM_ARRAY_TASK_COUNT, or JOB_COMPLETION_INDEX with
     /// --shard-count; else the whole manifest.
-    #[arg(long, value_name = "I/N")]
+    #[arg(long, value_name = "I/N", value_parser = |s: &str| {
+        crate::batch::shard::Shard::parse(s).map(|_| s.to_string()).map_err(|e| e.to_string())
+    })]
     pub shard: Option<String>,
     /// Number of shards, for a Kubernetes Indexed Job (its completions).
     #[arg(long, value_name = "N")]

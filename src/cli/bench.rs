@@ -40,7 +40,7 @@ pub struct Args {
     #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
     pub stops: usize,
     /// Cell size, mm.
-    #[arg(long, default_value_t = crate::constants::MAP_CELL_MM)]
+    #[arg(long, default_value_t = crate::constants::MAP_CELL_MM, value_parser = crate::limits::parse_cell_mm)]
     pub cell_mm: f32,
     /// Map size in cells, COLSxROWS.
     #[arg(long, default_value = "800x800", value_parser = parse_size)]

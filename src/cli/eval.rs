@@ -39,7 +39,7 @@ pub struct Args {
     #[arg(long, default_value_t = crate::constants::DEFAULT_STOPS)]
     pub stops: usize,
     /// Cell edge, mm.
-    #[arg(long, default_value_t = crate::constants::MAP_CELL_MM)]
+    #[arg(long, default_value_t = crate::constants::MAP_CELL_MM, value_parser = crate::limits::parse_cell_mm)]
     pub cell_mm: f32,
     /// Poses the maps are fused at: odometry, refined (from the run's own readings,
     /// docs/poses.md), truth, or several comma-separated (e.g. odometry,refined,truth:

@@ -37,10 +37,10 @@ pub struct Args {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Robot heading for --sensors, degrees CCW from +x (90: forward drawn up).
-    #[arg(long, default_value_t = 90.0)]
+    #[arg(long, default_value_t = 90.0, value_parser = crate::limits::parse_finite_f64)]
     pub heading_deg: f64,
     /// Pixels per mm [default: 1 for Fig. 7, 2 for Fig. 5].
-    #[arg(long)]
+    #[arg(long, value_parser = crate::limits::parse_finite_f32)]
     pub px_per_mm: Option<f32>,
     /// Also print the network's output over a 5 mm robot-frame grid (forward up).
     #[arg(long)]
@@ -89,6 +89,13 @@ pub fn run(a: Args) -> Result<()> {
                 "--px-per-mm must be in (0, 20], got {px}"
             )));
         }
+    }
+    if a.heading_deg.abs() > crate::limits::MAX_ANGLE_DEG {
+        return Err(Error::Usage(format!(
+            "--heading-deg must lie within ±{} degrees, got {}",
+            crate::limits::num(crate::limits::MAX_ANGLE_DEG),
+            crate::limits::num(a.heading_deg)
+        )));
     }
     if let Some(s) = &a.sensors {
         let sensors = parse_sensors(s)?;

@@ -25,17 +25,17 @@ use crate::{Error, Result};
 pub struct MapArgs {
     /// Fusion rule: bayes, pim-tan, pim-odds, pim-power, or all (the four, plus Bayes
     /// with the paper's plain prior).
-    #[arg(long, default_value = "bayes")]
+    #[arg(long, default_value = "bayes", value_parser = check_fusion)]
     pub fusion: String,
     /// pim-power's exponent k (> 0).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, value_parser = crate::limits::parse_finite_f32)]
     pub pim_k: f32,
     /// model: each update adds J(p) − J(p0) with the network's prior p0; none: the
     /// paper's plain rule (J(p) added as is).
     #[arg(long, default_value = "model", value_parser = ["model", "none"])]
     pub prior: String,
     /// Input clamp ε: network outputs are clamped to [ε, 1 − ε].
-    #[arg(long, default_value_t = crate::constants::FUSION_EPS)]
+    #[arg(long, default_value_t = crate::constants::FUSION_EPS, value_parser = crate::limits::parse_finite_f32)]
     pub eps: f32,
     /// Clamp the stored belief to [MIN, MAX] (probabilities) after every update,
     /// e.g. 0.12,0.97 as OctoMap; makes fusion order matter.
@@ -50,13 +50,13 @@ pub struct MapArgs {
     #[arg(long, default_value = "skip", value_parser = ["skip", "fuse"])]
     pub repeats: String,
     /// Repeat rule: largest distance to an earlier fused stop, mm.
-    #[arg(long, default_value_t = RepeatRule::default().mm)]
+    #[arg(long, default_value_t = RepeatRule::default().mm, value_parser = crate::limits::parse_finite_f32)]
     pub repeat_mm: f32,
     /// Repeat rule: largest heading difference, degrees.
-    #[arg(long, default_value_t = RepeatRule::default().deg)]
+    #[arg(long, default_value_t = RepeatRule::default().deg, value_parser = crate::limits::parse_finite_f32)]
     pub repeat_deg: f32,
     /// Repeat rule: largest difference of an averaged reading, counts (plus 5 %).
-    #[arg(long, default_value_t = RepeatRule::default().counts)]
+    #[arg(long, default_value_t = RepeatRule::default().counts, value_parser = crate::limits::parse_finite_f32)]
     pub repeat_counts: f32,
     /// Fuse at the odometric pose (what the robot knew), the pose refined from the
     /// run's own readings (the log's `refined_pose`, computed when absent;
@@ -75,11 +75,11 @@ pub struct MapArgs {
     #[arg(long)]
     pub model: Option<PathBuf>,
     /// Cell edge, mm.
-    #[arg(long, default_value_t = crate::constants::MAP_CELL_MM)]
+    #[arg(long, default_value_t = crate::constants::MAP_CELL_MM, value_parser = crate::limits::parse_cell_mm)]
     pub cell_mm: f32,
     /// Map size in cells, COLSxROWS, from --origin-mm (default: the world's extent at
     /// --cell-mm; without a world, the run's poses grown by R and a margin).
-    #[arg(long, value_name = "COLSxROWS")]
+    #[arg(long, value_name = "COLSxROWS", value_parser = check_size)]
     pub size: Option<String>,
     /// World position of the map's lower-left corner, mm (default 0,0; with --size or a
     /// world).
@@ -96,6 +96,19 @@ pub struct MapArgs {
     pub quiet: crate::cli::common::QuietArg,
     #[command(flatten)]
     pub memory: MemoryArg,
+}
+
+/// `--fusion`: a rule's name or `all` (checked by clap: a bad one exits with 2).
+fn check_fusion(s: &str) -> std::result::Result<String, String> {
+    if s != "all" {
+        s.parse::<FusionRule>()?;
+    }
+    Ok(s.to_string())
+}
+
+/// `--size`: COLSxROWS (checked by clap: a bad one exits with 2).
+fn check_size(s: &str) -> std::result::Result<String, String> {
+    crate::cli::bench::parse_size(s).map(|_| s.to_string())
 }
 
 fn pair<T: std::str::FromStr>(s: &str, sep: char, what: &str) -> Result<(T, T)> {

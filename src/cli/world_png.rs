@@ -16,7 +16,7 @@ pub struct Args {
     #[arg(long)]
     pub world: Option<PathBuf>,
     /// Cell size, mm per pixel.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, value_parser = |s: &str| crate::limits::parse_cell_mm(s).map(f64::from))]
     pub cell_mm: f64,
     /// Output PNG.
     #[arg(long)]

@@ -106,7 +106,8 @@ impl Model {
 
     /// Parses and validates model JSON; `path` is used in messages.
     pub fn parse(text: &str, path: &Path) -> Result<Model> {
-        let root: Value = serde_json::from_str(text).map_err(|e| syntax_error(text, path, &e))?;
+        let root: Value =
+            crate::strict_json::from_str(text).map_err(|e| syntax_error(text, path, &e))?;
         let p = Parser { text, path };
         let obj = root
             .as_object()

@@ -128,6 +128,31 @@ impl PoseUnits {
                 ))
             }
         };
+        // One unit named and not the other is most often a converted log whose writer
+        // forgot half (metres with headings still in degrees, or the reverse).
+        match (&header.length_unit, &header.angle_unit) {
+            (Some(l), None) => {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    "angle_unit",
+                    format!(
+                        "missing: the header gives \"length_unit\": {l:?}, so it must also say the headings' unit (\"angle_unit\": \"deg\" or \"rad\")"
+                    ),
+                ))
+            }
+            (None, Some(a)) => {
+                return Err(Error::parse(
+                    path,
+                    line,
+                    "length_unit",
+                    format!(
+                        "missing: the header gives \"angle_unit\": {a:?}, so it must also say the positions' unit (\"length_unit\": \"mm\" or \"m\")"
+                    ),
+                ))
+            }
+            _ => {}
+        }
         Ok(PoseUnits {
             mm_per_unit,
             radians,
@@ -354,7 +379,7 @@ impl RunLog {
             if line.trim().is_empty() {
                 continue;
             }
-            let v: Value = serde_json::from_str(line)
+            let v: Value = crate::strict_json::from_str(line)
                 .map_err(|e| Error::parse(path, n, "(line)", format!("not valid JSON: {e}")))?;
             match &header {
                 None => {
@@ -430,8 +455,10 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
         as usize;
     // The largest magnitudes in the file's units.
     let max_len = MAX_COORD_MM / units.mm_per_unit;
+    // Headings in radians lie within ±2π (a wider one is degrees under a header that
+    // says radians); in degrees within the fixed ±1e9.
     let max_angle = if units.radians {
-        MAX_ANGLE_DEG.to_radians()
+        std::f64::consts::TAU
     } else {
         MAX_ANGLE_DEG
     };
@@ -447,9 +474,20 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
                 .as_f64()
                 .filter(|x| x.is_finite() && x.abs() <= max)
                 .ok_or_else(|| {
+                    let hint = match (k, units.mm_per_unit != 1.0, units.radians) {
+                        (2, _, true) => " (the header says \"angle_unit\": \"rad\"; if the headings are in degrees, say \"deg\")",
+                        (0 | 1, true, _) => " (the header says \"length_unit\": \"m\"; if the positions are in millimetres, say \"mm\")",
+                        _ => "",
+                    };
+                    let got = x.as_f64().map_or_else(|| x.to_string(), crate::limits::num);
+                    let max = if k == 2 && units.radians {
+                        "2π".to_string()
+                    } else {
+                        crate::limits::num(max)
+                    };
                     bad(
                         field,
-                        format!("element {k} must be a finite number within ±{max:e}, got {x}"),
+                        format!("element {k} must be a finite number within ±{max}, got {got}{hint}"),
                     )
                 })?;
         }
