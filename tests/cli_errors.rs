@@ -321,3 +321,43 @@ fn logs_with_doubtful_units_or_repeated_keys_are_refused() {
         "{err}"
     );
 }
+
+/// A 100 m × 100 m world (inside the limit) is simulated in bounded memory, and
+/// `--max-memory` below what it needs is refused before anything is allocated.
+#[test]
+fn simulate_in_a_large_world_honours_the_memory_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let w = dir.path().join("big.toml");
+    std::fs::write(
+        &w,
+        "size_mm = [100000.0, 100000.0]\nstart = { pose = [50000.0, 50000.0, 0.0] }\n[[rect]]\ncenter = [50100.0, 50000.0]\nsize = [40.0, 40.0]\n",
+    )
+    .unwrap();
+    let out = dir.path().join("run.jsonl");
+    let run = |mem: &str| {
+        gridfuse(&[
+            "simulate",
+            "--world",
+            w.to_str().unwrap(),
+            "--stops",
+            "5",
+            "--max-memory",
+            mem,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+    };
+    let (code, _, err) = run("32MiB");
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("--max-memory") && err.contains("big"), "{err}");
+    assert!(!out.exists());
+    let (code, stdout, err) = run("256MiB");
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("25 mm cells"), "{stdout}");
+    let peak: u64 = err
+        .lines()
+        .find_map(|l| l.strip_prefix("gridfuse: peak memory: "))
+        .and_then(|v| v.trim_end_matches(" kB").parse().ok())
+        .unwrap_or(0);
+    assert!(peak < 256 * 1024, "peak {peak} kB");
+}

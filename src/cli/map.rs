@@ -157,7 +157,8 @@ pub fn run(a: Args) -> Result<()> {
     a.map.check_memory(
         &options,
         true,
-        limits::simulation_bytes(a.run.stops, a.run.steps_per_stop),
+        limits::simulation_bytes(a.run.stops, a.run.steps_per_stop)
+            .saturating_add(crate::eval::coverage::coverage_bytes(&world)),
     )?;
     a.map.load_model()?;
     let inputs: Vec<&Path> = [

@@ -195,14 +195,16 @@ pub fn odometry_comparison(world: &World, summary: &SimSummary, cfg: &SimConfig)
 pub fn run(a: Args) -> Result<()> {
     let world = World::load_or_builtin(a.run.world.as_deref())?;
     crate::limits::check_run(a.run.stops, a.run.steps_per_stop)?;
-    // The run, and one more for the odometry comparison beside it.
-    let est = crate::limits::BASE_BYTES.saturating_add(
-        crate::limits::simulation_bytes(a.run.stops, a.run.steps_per_stop).saturating_mul(2),
-    );
+    // The run, one more for the odometry comparison beside it, and the coverage raster.
+    let est = crate::limits::BASE_BYTES
+        .saturating_add(
+            crate::limits::simulation_bytes(a.run.stops, a.run.steps_per_stop).saturating_mul(2),
+        )
+        .saturating_add(crate::eval::coverage::coverage_bytes(&world));
     a.memory.budget().check(
         &format!(
-            "--stops {} --steps-per-stop {}",
-            a.run.stops, a.run.steps_per_stop
+            "--stops {} --steps-per-stop {} in the world {} ({} x {} mm, its coverage raster included)",
+            a.run.stops, a.run.steps_per_stop, world.name, world.size_mm[0], world.size_mm[1]
         ),
         est,
         "record fewer stops",

@@ -40,6 +40,25 @@ pub const TRAP_CELL_MM: f64 = 50.0;
 /// A stop closer than this to the previous one "barely moved", mm.
 pub const BARELY_MOVED_MM: f64 = 5.0;
 
+/// Most cells of a reachable-space raster: 16 M (about 50 MB with the flood fill's
+/// work); a larger world is rastered on coarser cells.
+pub const MAX_COVERAGE_CELLS: f64 = 16.0 * 1024.0 * 1024.0;
+
+/// Memory the coverage of a world takes, bytes (raster, blocked cells, flood fill).
+pub fn coverage_bytes(world: &World) -> u64 {
+    let c = coverage_cell_mm(world);
+    let cells = (world.size_mm[0] / c).ceil() * (world.size_mm[1] / c).ceil();
+    (cells * 3.0) as u64
+}
+
+/// The coverage raster's cell for `world`: [`REACHABLE_CELL_MM`], or the smallest
+/// whole number of mm that keeps it within [`MAX_COVERAGE_CELLS`].
+pub fn coverage_cell_mm(world: &World) -> f64 {
+    let area = world.size_mm[0].max(1.0) * world.size_mm[1].max(1.0);
+    let c = (area / MAX_COVERAGE_CELLS).sqrt().ceil();
+    c.max(REACHABLE_CELL_MM)
+}
+
 /// The cells a robot's centre can reach from the start (see the module docs).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReachableSpace {
@@ -54,9 +73,10 @@ pub struct ReachableSpace {
 }
 
 impl ReachableSpace {
-    /// The reachable space of `world` from its start, on [`REACHABLE_CELL_MM`] cells.
+    /// The reachable space of `world` from its start, on [`REACHABLE_CELL_MM`] cells,
+    /// or coarser ones in a world too large for them ([`coverage_cell_mm`]).
     pub fn of_world(world: &World) -> ReachableSpace {
-        ReachableSpace::with_cell(world, REACHABLE_CELL_MM, CLEARANCE_MM)
+        ReachableSpace::with_cell(world, coverage_cell_mm(world), CLEARANCE_MM)
     }
 
     /// The reachable space on `cell_mm` cells with `clearance_mm` from obstacles/edges.
@@ -213,7 +233,7 @@ fn start_cell(
 /// How well a run's stops explored a world (see the module docs for the definitions).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ExplorationReport {
-    /// Reachable 5 mm cells.
+    /// Reachable cells (of `cell_mm`).
     pub reachable_cells: usize,
     /// Reachable cells within R of some stop's true position.
     pub covered_cells: usize,
@@ -227,16 +247,19 @@ pub struct ExplorationReport {
     pub barely_moved: usize,
     /// Stops in the run.
     pub stops: usize,
+    /// Side of the reachable-space cells counted, mm (5, coarser in large worlds).
+    pub cell_mm: f64,
 }
 
 impl ExplorationReport {
     /// One line for the command line's summary.
     pub fn summary(&self) -> String {
         format!(
-            "coverage {:.1}% of the reachable space ({} of {} 5 mm cells within R = {} mm of a stop), largest 50 mm cell ({}, {}) holds {:.1}% of the stops, {} stops barely moved (< 5 mm)",
+            "coverage {:.1}% of the reachable space ({} of {} {} mm cells within R = {} mm of a stop), largest 50 mm cell ({}, {}) holds {:.1}% of the stops, {} stops barely moved (< 5 mm)",
             100.0 * self.coverage,
             self.covered_cells,
             self.reachable_cells,
+            self.cell_mm,
             ISM_RADIUS_MM,
             self.max_cell.0,
             self.max_cell.1,
@@ -298,6 +321,7 @@ pub fn explore_report_in(space: &ReachableSpace, start: Pose, stops: &[Pose]) ->
         max_cell,
         barely_moved,
         stops: stops.len(),
+        cell_mm: space.cell_mm,
     }
 }
 
