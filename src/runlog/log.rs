@@ -455,10 +455,11 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
         as usize;
     // The largest magnitudes in the file's units.
     let max_len = MAX_COORD_MM / units.mm_per_unit;
-    // Headings in radians lie within ±2π (a wider one is degrees under a header that
-    // says radians); in degrees within the fixed ±1e9.
+    // Headings in radians lie within ±4π (two turns either way, for writers that do
+    // not wrap them; anything wider is degrees under a header that says radians); in
+    // degrees within the fixed ±1e9.
     let max_angle = if units.radians {
-        std::f64::consts::TAU
+        2.0 * std::f64::consts::TAU
     } else {
         MAX_ANGLE_DEG
     };
@@ -481,7 +482,7 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
                     };
                     let got = x.as_f64().map_or_else(|| x.to_string(), crate::limits::num);
                     let max = if k == 2 && units.radians {
-                        "2π".to_string()
+                        "4π".to_string()
                     } else {
                         crate::limits::num(max)
                     };
