@@ -714,3 +714,81 @@ fn fuzz_service_map_requests() {
         .unwrap();
     TALLY.report();
 }
+
+/// The service's request checks: Host, Origin, Referer and Sec-Fetch-Site headers
+/// (mutated from real ones) never panic the guards, and what they let through keeps
+/// their promises: an accepted Host names an IP address, localhost or an allowed name;
+/// an accepted write with an Origin names the Host's authority.
+#[test]
+fn fuzz_service_request_headers() {
+    use axum::http::{HeaderMap, HeaderValue};
+    use gridfuse::service::routes::{host_allowed, same_origin};
+    static TALLY: Tally = Tally::new("service request headers");
+    let seeds = vec![
+        b"127.0.0.1:8080|http://127.0.0.1:8080|same-origin".to_vec(),
+        b"localhost:9|https://evil.example/page|cross-site".to_vec(),
+        b"[::1]:80|null|same-origin, cross-site".to_vec(),
+        b"mapper.lab:8080|http://mapper.lab:8080/x?y#z|none".to_vec(),
+        b"evil.example.|http://127.0.0.1:8080.evil.example|same-site".to_vec(),
+    ];
+    let allowed = vec!["mapper.lab".to_string()];
+    runner()
+        .run(&mutated(seeds), |doc| {
+            let text = String::from_utf8_lossy(&doc).into_owned();
+            let mut parts = text.splitn(3, '|');
+            let (host, origin, site) = (
+                parts.next().unwrap_or(""),
+                parts.next().unwrap_or(""),
+                parts.next().unwrap_or(""),
+            );
+            let mut h = HeaderMap::new();
+            for (name, v) in [("host", host), ("origin", origin), ("sec-fetch-site", site)] {
+                if let Ok(v) = HeaderValue::from_str(v) {
+                    h.insert(name, v);
+                }
+            }
+            let host_ok = host_allowed(&h, &allowed).is_ok();
+            let write_ok = same_origin(&h).is_ok();
+            TALLY.count(host_ok && write_ok);
+            if host_ok {
+                if let Some(v) = h.get("host").and_then(|v| v.to_str().ok()) {
+                    let name = v.trim().trim_start_matches('[');
+                    let name = name.split([']']).next().unwrap_or("");
+                    let bare = name.rsplit_once(':').map_or(name, |(a, p)| {
+                        if p.chars().all(|c| c.is_ascii_digit()) {
+                            a
+                        } else {
+                            name
+                        }
+                    });
+                    let bare = bare.trim_end_matches('.').to_ascii_lowercase();
+                    prop_assert!(
+                        bare.parse::<std::net::IpAddr>().is_ok()
+                            || name.parse::<std::net::IpAddr>().is_ok()
+                            || bare == "localhost"
+                            || bare.ends_with(".localhost")
+                            || bare == "mapper.lab",
+                        "Host {v:?} let through"
+                    );
+                }
+            }
+            if write_ok {
+                if let Some(o) = h.get("origin").and_then(|v| v.to_str().ok()) {
+                    let host = h.get("host").and_then(|v| v.to_str().ok()).unwrap_or("");
+                    let authority = o
+                        .split_once("://")
+                        .map(|(_, r)| r.split(['/', '?', '#']).next().unwrap_or(""));
+                    prop_assert!(
+                        authority.is_some_and(|a| a.eq_ignore_ascii_case(host.trim())),
+                        "Origin {o:?} let through for Host {host:?}"
+                    );
+                }
+                if let Some(s) = h.get("sec-fetch-site").and_then(|v| v.to_str().ok()) {
+                    prop_assert!(!s.to_ascii_lowercase().contains("cross-site"), "{s}");
+                }
+            }
+            Ok(())
+        })
+        .unwrap();
+    TALLY.report();
+}
