@@ -22,3 +22,5 @@ export NODEVICE_SELECT=1
 # A missing adapter is a test failure here, not a skip.
 export GRIDFUSE_REQUIRE_GPU="${GRIDFUSE_REQUIRE_GPU:-1}"
 cargo test --release --all-targets "$@"
+# The examples in the crate's docs (not part of --all-targets).
+cargo test --release --doc "$@"

@@ -332,12 +332,15 @@ pub fn parse_finite_f32(s: &str) -> std::result::Result<f32, String> {
     Ok(f)
 }
 
-/// A cell edge, mm: finite, > 0 and at most [`MAX_CELL_MM`].
+/// `--cell-mm`, mm: finite, > 0 and at most [`MAX_CELL_MM`].
 pub fn parse_cell_mm(s: &str) -> std::result::Result<f32, String> {
     let v = parse_finite_f32(s)?;
-    if !(v > 0.0 && v <= MAX_CELL_MM) {
+    if v <= 0.0 {
+        return Err(format!("--cell-mm must be positive, got {}", num32(v)));
+    }
+    if v > MAX_CELL_MM {
         return Err(format!(
-            "a cell edge must be in (0, {}] mm, got {}",
+            "--cell-mm must be at most {} mm (a fixed limit of gridfuse), got {}",
             num32(MAX_CELL_MM),
             num32(v)
         ));

@@ -24,6 +24,7 @@
 //!     out: "out/batch".into(),
 //!     force: false,
 //!     jobs_at_once: 16,
+//!     cpu_fallback: true, // a map the GPU cannot hold goes to the CPU
 //! });
 //! let jobs: Vec<_> = manifest.jobs.iter().collect();
 //! let report = runner.run(&jobs, &mut |_rows, _progress| Ok(()))?;

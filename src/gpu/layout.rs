@@ -3,7 +3,7 @@
 //! shaders, the network's weights as pipeline-overridable constants, and the assembly
 //! of each kernel's source.
 //!
-//! This module does not depend on wgpu: the layout test (`tests/gpu_shaders.rs`)
+//! This module does not depend on wgpu: the layout test (`tests/it/gpu_shaders.rs`)
 //! parses the assembled WGSL with naga and checks every struct's member offsets
 //! and size against [`std::mem::offset_of!`] / [`std::mem::size_of`] here.
 //!

@@ -66,7 +66,7 @@ pub struct Model {
 impl Model {
     /// The shipped default model (`fixtures/ism_12_10_1.json`, embedded at build time).
     pub fn default_model() -> Model {
-        // The fixture is checked by tests (tests/ism_model_file.rs): failing here is a bug.
+        // The fixture is checked by tests (tests/it/ism_model_file.rs): failing here is a bug.
         Model::parse(DEFAULT_MODEL_JSON, Path::new(DEFAULT_MODEL_PATH))
             .expect("the embedded default model fixtures/ism_12_10_1.json is valid")
     }

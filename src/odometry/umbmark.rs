@@ -39,7 +39,7 @@
 //! their random parts are partly independent). Then `R = (L/2)/sin(β/2)`,
 //! `E_d = (R + b/2)/(R − b/2)` and `E_b = (π/2)/(π/2 − α)`, with b the best estimate of
 //! the true wheelbase (the believed one times the E_b just estimated). The test
-//! `tests/odometry_umbmark.rs` proves the signs by injecting known E_d, E_b of both signs
+//! `tests/it/odometry_umbmark.rs` proves the signs by injecting known E_d, E_b of both signs
 //! and recovering them.
 //!
 //! # Passes

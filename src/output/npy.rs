@@ -5,7 +5,7 @@
 //!
 //! Hand-written on purpose (checked against the maintained crates): `npyz` 0.9 pads
 //! the header to 16 bytes, where the current NumPy format (and `np.save`) pads it to
-//! 64 so that the data can be memory-mapped aligned — `tests/output_npy.rs` pins that —
+//! 64 so that the data can be memory-mapped aligned — `tests/it/output_npy.rs` pins that —
 //! and it brings a Python-literal parser (pest, a proc macro, a second `syn`: some 15
 //! crates) for a header this file writes in 15 lines and reads in 50; `ndarray-npy`
 //! needs `ndarray`. The cell size and origin of a map's `.npy` are in the `map.yaml`

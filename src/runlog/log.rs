@@ -484,7 +484,7 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
                     let max = if k == 2 && units.radians {
                         "4π".to_string()
                     } else {
-                        crate::limits::num(max)
+                        format!("{max:e}")
                     };
                     bad(
                         field,

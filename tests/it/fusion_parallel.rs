@@ -3,7 +3,7 @@
 //! grids, stops at and beyond the edges, several maps from one network evaluation,
 //! many groups, the analytic model, and any number of threads.
 
-mod gpu_support;
+use crate::gpu_support;
 
 use gridfuse::constants::{FUSION_EPS, ISM_RADIUS_MM};
 use gridfuse::fusion::cpu_mapper::{

@@ -1,6 +1,6 @@
 //! The paper's product: a 1000-stop map of four_boxes with the shipped model.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

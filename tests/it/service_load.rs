@@ -2,7 +2,7 @@
 //! against a small queue and upload limit. Every accepted job completes, every
 //! rejected request got 429 (with Retry-After) or 413, and no job is lost.
 
-mod service_support;
+use crate::service_support;
 
 use std::collections::BTreeSet;
 use std::sync::{Arc, Mutex};

@@ -2,7 +2,7 @@
 //! 5xx or a crash: truncated logs, wrong headers, huge numbers, a 1 GB body (streamed
 //! by the client, never held by the server), unknown options, bad ids.
 
-mod service_support;
+use crate::service_support;
 
 use std::io::{Read, Write};
 use std::net::TcpStream;

@@ -2,7 +2,7 @@
 //! of its own character; the reachable-space raster and the passage-rule checker on
 //! hand-made worlds.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -1,6 +1,6 @@
 //! `gridfuse map` / `fuse` end to end: the output folder and its files.
 
-mod common;
+use crate::common;
 
 use common::gridfuse;
 

@@ -2,7 +2,7 @@
 //! map.npy against `gridfuse fuse` of the same log with the same options, shared
 //! results, the page, /healthz, /metrics, and the bearer token.
 
-mod service_support;
+use crate::service_support;
 
 use std::time::Duration;
 

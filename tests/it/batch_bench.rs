@@ -1,7 +1,7 @@
 //! `gridfuse bench --batch`: the JSON line holds the figures the batch mode promises,
 //! for one rule and for `--fusion all`, and the parallel CPU equals the reference.
 
-mod common;
+use crate::common;
 
 fn bench(extra: &[&str]) -> serde_json::Value {
     let mut args = vec![

@@ -3,8 +3,8 @@
 //! network evaluation per (cell, stop), stop k of every group in one dispatch;
 //! batches split by the memory bound; groups of different grids and lengths.
 
-mod common;
-mod gpu_support;
+use crate::common;
+use crate::gpu_support;
 
 use gridfuse::constants::{FUSION_EPS, ISM_RADIUS_MM};
 use gridfuse::fusion::cpu_mapper::{fuse_stops, fuse_stops_multi_par, observed_mask};

@@ -6,7 +6,7 @@
 //! edge midpoints and points beyond the edges included) with random readings, and
 //! the networks are seeded random with N(0, 2²) weights.
 
-mod gpu_support;
+use crate::gpu_support;
 
 use gridfuse::constants::{FUSION_EPS, ISM_RADIUS_MM};
 use gridfuse::fusion::cpu_mapper::{fuse_stops, observed_mask};

@@ -2,8 +2,8 @@
 //! with the shipped model, every rule, both priors, with and without the belief
 //! clamp, plus stops at the map's edges and corners.
 
-mod common;
-mod gpu_support;
+use crate::common;
+use crate::gpu_support;
 
 use gridfuse::fusion::cpu_mapper::{fuse_stops, observed_mask};
 use gridfuse::fusion::{FusionParams, FusionRule, GlobalMap, MapStop, PriorMode};

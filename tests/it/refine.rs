@@ -4,8 +4,8 @@
 //! distance of each other), a log without true poses refined through the command
 //! line, and bad or empty logs refused with the usual errors.
 
-mod common;
-mod gpu_support;
+use crate::common;
+use crate::gpu_support;
 
 use common::gridfuse;
 use gridfuse::pipeline::refinement::{refine_log, PathError};

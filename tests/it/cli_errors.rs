@@ -1,6 +1,6 @@
 //! The binary: bad input exits non-zero with one clear message and leaves no output.
 
-mod common;
+use crate::common;
 
 use common::gridfuse;
 

@@ -2,7 +2,7 @@
 //! lists exactly the options each command's help shows, and every command is listed.
 //! The help also documents the environment variables.
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeSet;
 

@@ -1,7 +1,7 @@
 //! The network kernel (shaders/ism_eval.wgsl) against the CPU network, on seeded
 //! random weights, readings, poses and points.
 
-mod gpu_support;
+use crate::gpu_support;
 
 use gridfuse::constants::ISM_RADIUS_MM;
 use gridfuse::fusion::cpu_mapper::to_robot_frame;

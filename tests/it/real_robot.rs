@@ -2,7 +2,7 @@
 //! off-map logs refused, the header's world used, and docs/real-robot.md's Python log
 //! writer kept valid.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 

@@ -2,7 +2,7 @@
 //! on the same data folder, still serves the finished maps and completes the
 //! interrupted and queued jobs; SIGTERM stops it cleanly, queued jobs kept.
 
-mod service_support;
+use crate::service_support;
 
 use std::time::{Duration, Instant};
 
