@@ -10,7 +10,7 @@
 // the span of columns inside it, found with the CPU reference's own disc test, so
 // both paths update the same cells bit for bit whatever the GPU compiler does with
 // the arithmetic. The network is evaluated once per cell and updates every variant
-// map of the group (fuse_variants, generated).
+// map of the group (fuse_variants, shaders/variants.wgsl).
 
 @group(0) @binding(0) var<uniform> params: FuseParams;
 @group(0) @binding(1) var<uniform> dispatch: GpuDispatch;
@@ -34,6 +34,7 @@ fn fuse(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
     }
     let item = work[dispatch.work_base + w];
     let st = slots[item.x];
+    let vars = variants;
     let dr_end = min(item.y + FUSE_BAND_ROWS, st.n_rows);
     for (var dr = item.y + lid.y; dr < dr_end; dr += FUSE_WG_ROWS) {
         let span = spans[st.span_base + dr];
@@ -45,7 +46,7 @@ fn fuse(@builtin(workgroup_id) wg: vec3<u32>, @builtin(local_invocation_id) lid:
             let c = vec2<f32>(params.origin_mm.x + (f32(col) + 0.5) * params.cell_mm, cy);
             let l = to_robot_frame(c - st.pos_mm, st.cos_sin);
             let p = ism_output(st.pre, position_features(l.x, l.y, params.radius_mm));
-            fuse_variants(row_base + col, p);
+            fuse_variants(vars, row_base + col, p);
         }
     }
 }

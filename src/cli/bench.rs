@@ -569,7 +569,8 @@ pub fn run(a: Args) -> Result<()> {
                 })
             };
             let dp = max_dp(&b_maps[..n_cpu], &cpu_maps, &params);
-            Some((adapter, stats, batched, single, dp))
+            let compiled = gpu.pipelines_compiled;
+            Some((adapter, stats, batched, single, dp, compiled))
         }
         None => None,
     };
@@ -635,7 +636,7 @@ pub fn run(a: Args) -> Result<()> {
         "seed": a.seed,
         "network": network,
     });
-    if let Some((adapter, stats, batched, single, dp)) = &gpu {
+    if let Some((adapter, stats, batched, single, dp, compiled)) = &gpu {
         let stats: &FuseStats = stats;
         let lane_use = stats.network_evals as f64 / (stats.lane_steps as f64).max(1.0);
         say!(
@@ -669,6 +670,7 @@ pub fn run(a: Args) -> Result<()> {
         j["gpu_batches"] = stats.batches.into();
         j["lane_use"] = lane_use.into();
         j["max_abs_dp"] = (*dp as f64).into();
+        j["pipelines_compiled"] = (*compiled).into();
     }
     say!(
         "{}",
@@ -689,7 +691,7 @@ pub fn run(a: Args) -> Result<()> {
         cpu.updates_per_s() / cpu_ref.updates_per_s(),
         if cpu_equal { "" } else { "NOT " }
     );
-    if let Some((_, _, batched, single, dp)) = &gpu {
+    if let Some((_, _, batched, single, dp, _)) = &gpu {
         let s = single.as_ref().unwrap_or(batched);
         tail.push_str(&format!(
             "; GPU batch / one at a time: {:.2}×; GPU batch / CPU: {:.2}×; max |Δp| GPU vs CPU {dp:.2e}",

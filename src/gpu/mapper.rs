@@ -57,7 +57,7 @@ use crate::gpu::buffers::{self, GrowBuffer};
 use crate::gpu::context::GpuContext;
 use crate::gpu::layout::{
     fuse_wg_rows, kernel_source, network_overrides, overrides, FuseParams, GpuDispatch, GpuStop,
-    Kernel, FUSE_BAND_ROWS, MAX_VARIANTS, MAX_WORKGROUPS_PER_DIM,
+    GpuVariant, GpuVariants, Kernel, FUSE_BAND_ROWS, MAX_VARIANTS, MAX_WORKGROUPS_PER_DIM,
 };
 use crate::ism::network::Network;
 
@@ -95,23 +95,65 @@ impl FuseStats {
     }
 }
 
-/// Pipelines are specialised by network weights and every variant's parameters.
+/// Pipelines are specialised by the network's weights and the variants' rules:
+/// their clamps, priors and k are data ([`GpuVariants`]), so requests that vary
+/// them reuse one compiled pipeline (see `shaders/variants.wgsl` for why the rules
+/// are not).
 #[derive(Debug, Clone, PartialEq, Eq, Hash)]
 struct PipelineKey {
-    variants: Vec<u32>,
+    rules: Vec<u32>,
+    same_eps: bool,
     weights: Vec<u32>,
 }
 
 impl PipelineKey {
     fn new(net: &Network, params: &[FusionParams]) -> PipelineKey {
         PipelineKey {
-            variants: params_bits(params),
+            rules: params
+                .iter()
+                .flat_map(|p| {
+                    [
+                        p.rule.id(),
+                        p.rule.k().to_bits(),
+                        u32::from(p.clamp_sum.is_some()),
+                    ]
+                })
+                .collect(),
+            same_eps: same_eps(params),
             weights: weight_bits(net),
         }
     }
 }
 
-/// Every variant's parameters as bits (the radius included).
+/// Whether every variant has the first one's input clamp ε (bit for bit).
+fn same_eps(params: &[FusionParams]) -> bool {
+    params
+        .iter()
+        .all(|p| p.eps.to_bits() == params[0].eps.to_bits())
+}
+
+/// The variants' parameters as the kernel reads them.
+fn gpu_variants(params: &[FusionParams]) -> GpuVariants {
+    let mut g = <GpuVariants as bytemuck::Zeroable>::zeroed();
+    g.n = params.len() as u32;
+    for (slot, p) in g.v.iter_mut().zip(params) {
+        let (lo, hi) = p.clamp_sum.unwrap_or((0.0, 0.0));
+        *slot = GpuVariant {
+            rule: p.rule.id(),
+            clamp_on: u32::from(p.clamp_sum.is_some()),
+            eps: p.eps,
+            j_prior: p.j_prior,
+            clamp_lo: lo,
+            clamp_hi: hi,
+            k: p.rule.k(),
+            _pad: 0.0,
+        };
+    }
+    g
+}
+
+/// Every variant's parameters as bits (the radius included): units of one batch
+/// share them (one variants record per batch).
 fn params_bits(params: &[FusionParams]) -> Vec<u32> {
     let mut k = Vec::with_capacity(params.len() * 8);
     for p in params {
@@ -153,6 +195,11 @@ pub struct GpuMapper {
     pipelines: HashMap<PipelineKey, wgpu::ComputePipeline>,
     wg_rows: u32,
     params_buf: wgpu::Buffer,
+    /// The variants of the batch being fused ([`GpuVariants`]).
+    variants_buf: wgpu::Buffer,
+    /// Fusion pipelines compiled so far (one per network: the requests' rules and
+    /// clamps are data).
+    pub pipelines_compiled: u64,
     /// Dispatch records, one per `dispatch_stride` bytes (the dynamic-offset alignment).
     dispatch_buf: GrowBuffer,
     dispatch_stride: usize,
@@ -285,6 +332,7 @@ impl GpuMapper {
                 buffers::storage_ro(3),
                 buffers::storage_ro(4),
                 buffers::buffer_entry(5, wgpu::BufferBindingType::Storage { read_only: false }),
+                buffers::uniform(6),
             ],
         });
         let pipeline_layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
@@ -305,6 +353,12 @@ impl GpuMapper {
                 "gridfuse.fuse.dispatches",
                 wgpu::BufferUsages::UNIFORM,
             ),
+            variants_buf: buffers::uniform_buffer(
+                ctx,
+                "gridfuse.fuse.variants",
+                std::mem::size_of::<GpuVariants>() as u64,
+            ),
+            pipelines_compiled: 0,
             dispatch_stride,
             work_buf: GrowBuffer::new(ctx, "gridfuse.fuse.work", storage),
             slots_buf: GrowBuffer::new(ctx, "gridfuse.fuse.slots", storage),
@@ -347,23 +401,20 @@ impl GpuMapper {
             return Ok(());
         }
         let mut extra = vec![
-            (overrides::N_VARIANTS.to_string(), params.len() as f64),
             (overrides::FUSE_WG_ROWS.to_string(), f64::from(self.wg_rows)),
+            (overrides::N_VARIANTS.to_string(), params.len() as f64),
+            (
+                overrides::SAME_EPS.to_string(),
+                if same_eps(params) { 1.0 } else { 0.0 },
+            ),
         ];
         for (v, p) in params.iter().enumerate() {
-            let (lo, hi) = p.clamp_sum.unwrap_or((0.0, 0.0));
-            extra.extend([
-                (overrides::rule(v), f64::from(p.rule.id())),
-                (
-                    overrides::clamp(v),
-                    if p.clamp_sum.is_some() { 1.0 } else { 0.0 },
-                ),
-                (overrides::eps(v), f64::from(p.eps)),
-                (overrides::j_prior(v), f64::from(p.j_prior)),
-                (overrides::clamp_lo(v), f64::from(lo)),
-                (overrides::clamp_hi(v), f64::from(hi)),
-                (overrides::k(v), f64::from(p.rule.k())),
-            ]);
+            extra.push((overrides::rule(v), f64::from(p.rule.id())));
+            extra.push((overrides::k(v), f64::from(p.rule.k())));
+            extra.push((
+                overrides::clamp(v),
+                if p.clamp_sum.is_some() { 1.0 } else { 0.0 },
+            ));
         }
         let pipeline = kernel_pipeline(
             &self.ctx,
@@ -377,6 +428,7 @@ impl GpuMapper {
             self.pipelines.clear();
         }
         self.pipelines.insert(key, pipeline);
+        self.pipelines_compiled += 1;
         Ok(())
     }
 
@@ -497,12 +549,18 @@ impl GpuMapper {
         let params0 = units[0].params;
         self.prepare(net, params0)?;
         let key = PipelineKey::new(net, params0);
+        // The batch's variants (every unit of a batch shares them).
+        self.ctx.queue.write_buffer(
+            &self.variants_buf,
+            0,
+            bytemuck::bytes_of(&gpu_variants(params0)),
+        );
         let ctx = self.ctx.clone();
         let grid = &units[0].maps[0];
         let cells = grid.sum.len();
         let radius = params0[0].radius_mm;
 
-        // The grid (the variants' constants are in the pipeline).
+        // The grid.
         let fp = FuseParams {
             origin_mm: Vec2::from(grid.origin_mm),
             cell_mm: grid.cell_mm,
@@ -643,6 +701,7 @@ impl GpuMapper {
                     bind(3, self.slots_buf.buffer()),
                     bind(4, self.spans_buf.buffer()),
                     bind(5, self.maps_buf.buffer()),
+                    bind(6, &self.variants_buf),
                 ],
             });
             let mut enc = ctx

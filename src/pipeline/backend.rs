@@ -152,6 +152,15 @@ impl Backend {
         }
     }
 
+    /// Fusion pipelines the GPU backend has compiled (0 on the CPU).
+    pub fn pipelines_compiled(&self) -> u64 {
+        match self {
+            #[cfg(feature = "gpu")]
+            Backend::Gpu(m) => m.pipelines_compiled,
+            _ => 0,
+        }
+    }
+
     /// A short name for messages.
     pub fn describe(&self) -> String {
         match self {

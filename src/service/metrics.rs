@@ -18,6 +18,7 @@ pub struct Metrics {
     requests: AtomicU64,
     batches: AtomicU64,
     groups: AtomicU64,
+    pipelines: AtomicU64,
 }
 
 impl Default for Metrics {
@@ -33,6 +34,7 @@ impl Default for Metrics {
             requests: AtomicU64::new(0),
             batches: AtomicU64::new(0),
             groups: AtomicU64::new(0),
+            pipelines: AtomicU64::new(0),
         }
     }
 }
@@ -90,6 +92,11 @@ impl Metrics {
     pub fn add_batch(&self, groups: usize) {
         self.batches.fetch_add(1, Ordering::Relaxed);
         self.groups.fetch_add(groups as u64, Ordering::Relaxed);
+    }
+
+    /// The worker's backend has compiled `n` fusion pipelines so far.
+    pub fn set_pipelines(&self, n: u64) {
+        self.pipelines.store(n, Ordering::Relaxed);
     }
 
     /// A request arrived.
@@ -195,6 +202,12 @@ impl Metrics {
             "counter",
             "Map groups fused since start (jobs of one run, model, grid and stop selection share one).",
             &one(self.groups.load(Ordering::Relaxed).to_string()),
+        );
+        metric(
+            "gridfuse_fusion_pipelines_compiled_total",
+            "counter",
+            "GPU fusion pipelines compiled since start: one per (model, rules, clamps on), whatever the requests' clamps, priors and epsilons.",
+            &one(self.pipelines.load(Ordering::Relaxed).to_string()),
         );
         metric(
             "gridfuse_cell_updates_total",

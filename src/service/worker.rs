@@ -447,6 +447,9 @@ pub fn work(mut worker: Worker, service: Arc<Service>) {
         let secs = t0.elapsed().as_secs_f64();
         service.metrics.add_busy(secs);
         service.metrics.add_batch(worker.last_groups);
+        service
+            .metrics
+            .set_pipelines(worker.backend.pipelines_compiled());
         for (job, r) in batch.iter().zip(results) {
             match r {
                 Ok(outcome) => {

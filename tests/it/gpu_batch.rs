@@ -405,3 +405,57 @@ fn a_map_too_large_for_the_gpu_fails_or_falls_back_alone() {
         std::fs::read(d.join("gpu/a/small/map.npy")).unwrap()
     );
 }
+
+/// Requests that vary the input clamp, the prior and the belief clamp's bounds reuse
+/// one compiled pipeline per (network, rules, clamps on); each map still equals the
+/// CPU reference's.
+#[test]
+fn varied_clamps_and_priors_compile_one_pipeline_per_shape() {
+    let Some(ctx) = gpu_support::gpu() else {
+        return;
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let net = gpu_support::random_network(&mut rng);
+    let stops = gpu_support::random_stops(&mut rng, 60, 240.0, 200.0, 30.0);
+    let grid = GlobalMap::new(240, 200, 1.0, [0.0, 0.0]);
+    let mut mapper = GpuMapper::new(ctx).unwrap();
+    // 20 requests: ε, prior and the clamp's bounds differ in each; rule Bayes, clamp on.
+    let requests: Vec<FusionParams> = (0..20)
+        .map(|i| {
+            let lo = 0.05 + 0.01 * i as f32;
+            FusionParams::new(
+                FusionRule::Bayes,
+                if i % 2 == 0 {
+                    PriorMode::Model
+                } else {
+                    PriorMode::None
+                },
+                P0,
+                FUSION_EPS * (1.0 + i as f32),
+                Some((lo, 0.99 - 0.005 * i as f32)),
+                ISM_RADIUS_MM,
+            )
+        })
+        .collect();
+    for p in &requests {
+        let mut g = grid.clone();
+        mapper.fuse(&mut g, &net, p, &stops).unwrap();
+        let mut cpu = grid.clone();
+        fuse_stops(&mut cpu, &net, p, &stops);
+        let (max, mean, agree) = compare(&cpu, &g, p.rule, &stops);
+        assert!(
+            max <= 1e-3 && mean <= 1e-5 && agree >= 0.9999,
+            "{p:?}: {max} {mean} {agree}"
+        );
+    }
+    assert_eq!(mapper.pipelines_compiled, 1, "one shape, compiled once");
+    // Other rules are other shapes, each compiled once however often it is used.
+    for _ in 0..3 {
+        for rule in [FusionRule::PimTan, FusionRule::PimOdds] {
+            let p = FusionParams::new(rule, PriorMode::Model, P0, FUSION_EPS, None, ISM_RADIUS_MM);
+            let mut g = grid.clone();
+            mapper.fuse(&mut g, &net, &p, &stops).unwrap();
+        }
+    }
+    assert_eq!(mapper.pipelines_compiled, 3);
+}

@@ -5,7 +5,7 @@ use std::mem::{offset_of, size_of};
 
 use gridfuse::gpu::layout::{
     kernel_parts, kernel_source, locate_line, EvalPoint, FuseParams, GpuDispatch, GpuMatchSearch,
-    GpuStop, Kernel, SHARED_SOURCES,
+    GpuStop, GpuVariant, GpuVariants, Kernel, SHARED_SOURCES,
 };
 
 /// Parses and validates one kernel; on failure, an error naming file and line.
@@ -85,7 +85,8 @@ fn every_shader_file_is_compiled() {
             assert!(used.contains(&path), "{path} is not part of any kernel");
         }
     }
-    assert_eq!(n, Kernel::ALL.len() + SHARED_SOURCES.len());
+    // The kernels' own files, the shared ones, and the fusion kernel's variants.
+    assert_eq!(n, Kernel::ALL.len() + SHARED_SOURCES.len() + 1);
 }
 
 /// (WGSL member name, Rust byte offset) for every member, and the Rust size.
@@ -148,6 +149,31 @@ fn rust_layouts() -> Vec<RustLayout> {
             ],
         },
         RustLayout {
+            wgsl_name: "GpuVariant",
+            size: size_of::<GpuVariant>(),
+            members: vec![
+                ("rule", offset_of!(GpuVariant, rule)),
+                ("clamp_on", offset_of!(GpuVariant, clamp_on)),
+                ("eps", offset_of!(GpuVariant, eps)),
+                ("j_prior", offset_of!(GpuVariant, j_prior)),
+                ("clamp_lo", offset_of!(GpuVariant, clamp_lo)),
+                ("clamp_hi", offset_of!(GpuVariant, clamp_hi)),
+                ("k", offset_of!(GpuVariant, k)),
+                ("_pad", offset_of!(GpuVariant, _pad)),
+            ],
+        },
+        RustLayout {
+            wgsl_name: "GpuVariants",
+            size: size_of::<GpuVariants>(),
+            members: vec![
+                ("n", offset_of!(GpuVariants, n)),
+                ("_pad0", offset_of!(GpuVariants, _pad0)),
+                ("_pad1", offset_of!(GpuVariants, _pad1)),
+                ("_pad2", offset_of!(GpuVariants, _pad2)),
+                ("v", offset_of!(GpuVariants, v)),
+            ],
+        },
+        RustLayout {
             wgsl_name: "GpuMatchSearch",
             size: size_of::<GpuMatchSearch>(),
             members: vec![
@@ -171,12 +197,14 @@ fn rust_layouts() -> Vec<RustLayout> {
 }
 
 /// The structs a kernel shares with Rust: the mapping kernels share the fusion
-/// structs (from the shared sources), the matching kernel its search record.
+/// structs (from the shared sources), the fusion kernel its variants, the matching
+/// kernel its search record.
 fn layouts_of(k: Kernel) -> Vec<RustLayout> {
     let matching = k == Kernel::CorrelativeMatch;
     rust_layouts()
         .into_iter()
         .filter(|l| (l.wgsl_name == "GpuMatchSearch") == matching)
+        .filter(|l| !l.wgsl_name.starts_with("GpuVariant") || k == Kernel::Fuse)
         .collect()
 }
 
