@@ -10,6 +10,7 @@ use crate::cli::simulate::{summary_line, RunArgs};
 use crate::limits;
 use crate::output::{check_not_input, AtomicDir};
 use crate::pipeline::map_job::{metrics_markdown, write_outputs, RunInfo};
+use crate::pipeline::refinement::needs_refinement;
 use crate::pipeline::{Backend, MapJob};
 use crate::robot::simulator::simulate;
 use crate::robot::IrModel;
@@ -63,8 +64,21 @@ pub fn map_log_bytes(
 ) -> Result<()> {
     let model = m.load_model()?;
     let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
-    let mut scorer = backend.scorer()?;
-    let plan = m.plan_log(world, log, log_path, model.radius_mm(), Some(&mut *scorer))?;
+    // The refiner's scorer only when refined poses are to be computed (on the GPU it
+    // compiles a kernel).
+    let mut scorer = match m.pose_source()? {
+        crate::pipeline::PoseSource::Refined if needs_refinement(log) => Some(backend.scorer()?),
+        _ => None,
+    };
+    let plan = m.plan_log(
+        world,
+        log,
+        log_path,
+        model.radius_mm(),
+        scorer
+            .as_mut()
+            .map(|s| &mut **s as &mut dyn crate::refine::Scorer),
+    )?;
     if let Some(r) = plan.refinement() {
         eprintln!("gridfuse: {}", r.summary_line());
     }
