@@ -146,8 +146,10 @@ impl MapArgs {
         match (self.ism, &self.model) {
             (IsmKind::Analytic, _) => "analytic (calibration curve)".into(),
             (IsmKind::Network, Some(p)) => p.display().to_string(),
+            // The default model by the name a request gives it, so `fuse`, batch and
+            // the service write the same metrics.json.
             (IsmKind::Network, None) => {
-                format!("built-in {}", crate::ism::model_file::DEFAULT_MODEL_PATH)
+                format!("builtin:{}", crate::ism::model_file::BUILTIN_MODELS[0].0)
             }
         }
     }

@@ -75,6 +75,11 @@ fn upload_map_download_equals_fuse() {
     let (st, m) = get(&a, &s.at(&format!("/v1/maps/{id}/metrics.json")));
     assert_eq!(st, 200);
     assert_eq!(json(&m)["stops_fused"], done["metrics"]["stops_fused"]);
+    // The model by one name in both.
+    let fused: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(ref_dir.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(json(&m)["model"], fused["model"]);
+    assert_eq!(fused["model"], "builtin:default");
     let (st, r) = get(&a, &s.at(&format!("/v1/maps/{id}/run.jsonl")));
     assert_eq!((st, r == log), (200, true));
 
