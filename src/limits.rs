@@ -377,32 +377,6 @@ pub fn parse_bytes(s: &str) -> std::result::Result<u64, String> {
 /// Largest manifest or batch summary file, bytes (read whole).
 pub const MAX_LIST_FILE_BYTES: u64 = 1 << 30;
 
-/// What a file is, in words, for messages (`a FIFO`, `a folder`, …).
-fn kind_of(m: &std::fs::Metadata) -> &'static str {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::FileTypeExt;
-        let t = m.file_type();
-        if t.is_fifo() {
-            return "a FIFO (named pipe)";
-        }
-        if t.is_char_device() {
-            return "a character device";
-        }
-        if t.is_block_device() {
-            return "a block device";
-        }
-        if t.is_socket() {
-            return "a socket";
-        }
-    }
-    if m.is_dir() {
-        "a folder"
-    } else {
-        "not a regular file"
-    }
-}
-
 /// Opens an input file for reading. Without `streams`, only a regular file (after
 /// symbolic links) is opened: a FIFO is opened without blocking and refused, a device
 /// or folder refused, each naming what it is, so a job never waits on a pipe with no
@@ -429,7 +403,10 @@ pub fn open_input(path: &Path, streams: bool) -> Result<std::fs::File> {
         if !(streams && stream) {
             return Err(Error::invalid(
                 path,
-                format!("is {}: expected a regular file", kind_of(&m)),
+                format!(
+                    "is {}: expected a regular file",
+                    crate::output::manifest::kind_name(&m.file_type())
+                ),
             ));
         }
     }

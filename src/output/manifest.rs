@@ -102,11 +102,14 @@ pub fn kind_name(ft: &fs::FileType) -> &'static str {
     #[cfg(unix)]
     {
         use std::os::unix::fs::FileTypeExt;
-        if ft.is_char_device() || ft.is_block_device() {
-            return "a device";
+        if ft.is_char_device() {
+            return "a device (character device)";
+        }
+        if ft.is_block_device() {
+            return "a device (block device)";
         }
         if ft.is_fifo() {
-            return "a pipe";
+            return "a pipe (FIFO)";
         }
         if ft.is_socket() {
             return "a socket";

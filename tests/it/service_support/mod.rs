@@ -238,13 +238,6 @@ pub fn simulate(dir: &Path, name: &str, stops: usize, seed: u64) -> PathBuf {
 
 /// Runs the `gridfuse` binary; returns (exit code, stderr).
 pub fn gridfuse(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gridfuse"))
-        .args(args)
-        .env("NODEVICE_SELECT", "1")
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let (code, _, err) = crate::common::gridfuse(args);
+    (code, err)
 }
