@@ -80,6 +80,7 @@ pub mod pipeline;
 pub mod progress;
 pub mod refine;
 pub mod robot;
+pub mod robot_description;
 pub mod runlog;
 #[cfg(feature = "serve")]
 pub mod service;

@@ -372,7 +372,7 @@ impl BatchRunner {
                     options, selected, ..
                 } = v
                     .spec
-                    .plan(world.as_ref(), &log, &log_path, model.radius_mm(), None)
+                    .plan(world.as_ref(), &log, &log_path, &model, None)
                     .map_err(|e| e.to_string())?;
                 v.spec
                     .check_memory(&options, world.is_some(), 0)

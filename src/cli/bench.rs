@@ -206,6 +206,7 @@ pub fn random_network(seed: u64) -> Network {
         b1: [0.0; ISM_HIDDEN],
         w2: [0.0; ISM_HIDDEN],
         b2: n.sample(&mut rng),
+        reading_max: f32::from(IR_MAX),
     };
     for j in 0..ISM_HIDDEN {
         for k in 0..ISM_INPUTS {

@@ -64,8 +64,12 @@ pub fn map_log_bytes(
     out: &Path,
 ) -> Result<()> {
     let spec = m.spec()?;
-    let model = spec.load_model()?;
     let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
+    let robot = log
+        .header
+        .robot_name()
+        .map_err(|msg| crate::Error::parse(log_path, 1, "robot", msg))?;
+    let model = spec.load_model_for(&robot)?;
     // The refiner's scorer only when refined poses are to be computed (on the GPU it
     // compiles a kernel).
     let mut scorer = match spec.poses {
@@ -76,7 +80,7 @@ pub fn map_log_bytes(
         world,
         log,
         log_path,
-        model.radius_mm(),
+        &model,
         scorer
             .as_mut()
             .map(|s| &mut **s as &mut dyn crate::refine::Scorer),
@@ -134,7 +138,7 @@ pub fn map_log_bytes(
         selected,
         backend: backend.describe_for(&model),
         options: &options,
-        model_source: spec.model_source(),
+        model_source: spec.model_source_for(&robot),
         refinement: plan.refinement(),
     };
     let t2 = std::time::Instant::now();

@@ -68,6 +68,7 @@ pub fn run(a: Args) -> Result<()> {
         runs: a.runs,
         passes: a.passes,
         max_step_counts: DEFAULT_STEP_COUNTS,
+        ..UmbmarkConfig::default()
     };
     cfg.validate()?;
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);

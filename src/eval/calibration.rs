@@ -20,7 +20,7 @@ use crate::fusion::cpu_mapper::{for_each_disc_cell, fuse_stops, observed_mask};
 use crate::fusion::rule::{logit, sigmoid};
 use crate::fusion::{FusionParams, FusionRule, GlobalMap, PriorMode};
 use crate::ism::Model;
-use crate::pipeline::stop_selection::{select_stops, StopPolicy};
+use crate::pipeline::stop_selection::StopPolicy;
 use crate::pipeline::{PoseSource, RepeatPolicy, SaturationPolicy};
 use crate::robot::simulator::{simulate, SimConfig};
 use crate::robot::IrModel;
@@ -110,14 +110,20 @@ pub fn calibrate_reference(model: &Model, cfg: &CalibrationConfig) -> Result<Cal
                 seed,
                 ..SimConfig::default()
             }
-            .with_umbmark()?;
-            let (log, _) = simulate(&world, &IrModel::default(), &sim);
+            .with_umbmark_for(&model.robot)?;
+            let (log, _) = simulate(&world, &IrModel::for_robot(&model.robot), &sim);
             let policy = StopPolicy {
                 poses: PoseSource::Odometry,
                 saturation: SaturationPolicy::Skip,
                 repeats: RepeatPolicy::default(),
             };
-            let stops = select_stops(&log, &policy, std::path::Path::new("(calibration)"))?.stops;
+            let stops = crate::pipeline::stop_selection::select_stops_for(
+                &log,
+                &policy,
+                model.robot.reading_max(),
+                std::path::Path::new("(calibration)"),
+            )?
+            .stops;
             let true_poses: Vec<_> = log.stops.iter().filter_map(|s| s.true_pose).collect();
             let grid = Grid {
                 cols: (world.size_mm[0] / f64::from(cfg.cell_mm)).ceil() as usize,

@@ -18,9 +18,7 @@ use crate::geometry::Pose;
 use crate::ism::SensorModel;
 use crate::odometry::RecalibrationPolicy;
 use crate::pipeline::refinement::{refine_if_needed, PathError};
-use crate::pipeline::{
-    stop_selection::select_stops, Backend, PoseSource, RepeatPolicy, SaturationPolicy, StopPolicy,
-};
+use crate::pipeline::{Backend, PoseSource, RepeatPolicy, SaturationPolicy, StopPolicy};
 use crate::robot::simulator::{simulate, SimConfig};
 use crate::robot::IrModel;
 use crate::world::World;
@@ -68,6 +66,8 @@ pub struct SuiteConfig {
     /// The simulator's periodic pose correction, mm of weighted travel (0: never, as
     /// on a real robot).
     pub recalibrate_mm: f64,
+    /// The simulated robot (default: the Khepera).
+    pub robot: crate::robot_description::RobotDescription,
 }
 
 impl Default for SuiteConfig {
@@ -81,6 +81,7 @@ impl Default for SuiteConfig {
             rules: FusionRule::all(2.0).to_vec(),
             eps: crate::constants::FUSION_EPS,
             recalibrate_mm: crate::odometry::DEFAULT_RECALIBRATE_MM,
+            robot: Default::default(),
         }
     }
 }
@@ -173,10 +174,10 @@ fn simulate_world(w: &SuiteWorld, seed: u64, cfg: &SuiteConfig) -> Result<Simula
             .then(|| RecalibrationPolicy::with_threshold_mm(cfg.recalibrate_mm)),
         ..SimConfig::default()
     }
-    .with_umbmark()?;
-    let (log, summary) = simulate(&w.world, &IrModel::default(), &sim);
+    .with_umbmark_for(&cfg.robot)?;
+    let (log, summary) = simulate(&w.world, &IrModel::for_robot(&cfg.robot), &sim);
     let run = std::path::Path::new("(simulated run)");
-    let (log, refine_seconds) = match refine_if_needed(&log, run, cfg.poses, None)? {
+    let (log, refine_seconds) = match refine_if_needed(&log, run, cfg.poses, &cfg.robot, None)? {
         Some((refined, r)) => (refined, Some(r.report.seconds)),
         None => (log, None),
     };
@@ -185,7 +186,12 @@ fn simulate_world(w: &SuiteWorld, seed: u64, cfg: &SuiteConfig) -> Result<Simula
         saturation: SaturationPolicy::Skip,
         repeats: cfg.repeats,
     };
-    let selected = select_stops(&log, &policy, run)?;
+    let selected = crate::pipeline::stop_selection::select_stops_for(
+        &log,
+        &policy,
+        cfg.robot.reading_max(),
+        run,
+    )?;
     let true_poses = log.stops.iter().filter_map(|s| s.true_pose).collect();
     let facts = RunFacts {
         stops: log.stops.len(),

@@ -237,6 +237,7 @@ mod tests {
             b1: [0.0; ISM_HIDDEN],
             w2: [0.0; ISM_HIDDEN],
             b2: 0.0,
+            reading_max: 1023.0,
         }
     }
 

@@ -371,6 +371,7 @@ mod tests {
             b1: [0.0; ISM_HIDDEN],
             w2: [0.0; ISM_HIDDEN],
             b2: 0.25,
+            reading_max: 1023.0,
         };
         for j in 0..ISM_HIDDEN {
             for k in 0..ISM_INPUTS {

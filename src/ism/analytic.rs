@@ -20,10 +20,9 @@
 //! reads as a far one, a bright one as a near one — the limitation the learned model
 //! can do better on.
 
-use crate::constants::{IR_MAX, ISM_RADIUS_MM, N_SENSORS, ROBOT_RADIUS_MM};
+use crate::constants::N_SENSORS;
 use crate::ism::network::{logit, sigmoid};
 use crate::ism::sensor_model::LocalModel;
-use crate::robot::khepera::sensor_mount;
 use crate::robot::IrModel;
 
 /// The analytic model's settings (defaults: [`AnalyticParams::default`]).
@@ -77,6 +76,13 @@ pub struct AnalyticIsm {
     ranges: Vec<[f32; N_SENSORS]>,
     /// Per sensor: the range at the floor reading, mm (how far "nothing seen" reaches).
     max_range_mm: [f32; N_SENSORS],
+    /// Readings above this detect a surface: the robot's baseline plus
+    /// [`AnalyticParams::floor_counts`], counts.
+    floor: f32,
+    /// The robot's body radius, mm (free under the body).
+    body_mm: f32,
+    /// The robot it models.
+    pub robot: crate::robot_description::RobotDescription,
 }
 
 /// A stop, prepared: each sensor's range and whether it detected something.
@@ -91,23 +97,32 @@ pub struct AnalyticStop {
 impl AnalyticIsm {
     /// The model built from `ir`'s calibration curves, with radius R = 85 mm.
     pub fn new(ir: &IrModel, params: AnalyticParams) -> AnalyticIsm {
+        let robot = ir.robot();
         let mounts = std::array::from_fn(|i| {
-            let (p, d) = sensor_mount(i);
+            let (p, d) = robot.mount(i);
             ([p[0] as f32, p[1] as f32], [d[0] as f32, d[1] as f32])
         });
-        let n = (IR_MAX as f32 / TABLE_STEP) as usize + 1;
+        let n = (robot.reading_max() / TABLE_STEP) as usize + 1;
         let ranges = (0..n)
             .map(|k| std::array::from_fn(|i| invert_curve(ir, i, k as f64 * TABLE_STEP as f64)))
             .collect();
-        let max_range_mm =
-            std::array::from_fn(|i| invert_curve(ir, i, f64::from(params.floor_counts)));
+        let floor = robot.readings.baseline as f32 + params.floor_counts;
+        let max_range_mm = std::array::from_fn(|i| invert_curve(ir, i, f64::from(floor)));
         AnalyticIsm {
             params,
-            radius_mm: ISM_RADIUS_MM,
+            radius_mm: robot.local_map_radius_mm,
             mounts,
             ranges,
             max_range_mm,
+            floor,
+            body_mm: robot.radius_mm as f32,
+            robot: robot.clone(),
         }
+    }
+
+    /// The model of a described robot with default settings.
+    pub fn for_robot(robot: &crate::robot_description::RobotDescription) -> AnalyticIsm {
+        AnalyticIsm::new(&IrModel::for_robot(robot), AnalyticParams::default())
     }
 
     /// The model with the simulator's calibration curves and default settings.
@@ -125,25 +140,17 @@ impl AnalyticIsm {
 }
 
 /// The distance (mm) at which sensor `i`'s mean response equals `s` (the curve falls
-/// with distance; bisection over 0..80 mm).
+/// with distance; bisection over 0..80 mm for the Khepera, see
+/// [`crate::robot_description::RobotDescription::invert_response`]).
 fn invert_curve(ir: &IrModel, i: usize, s: f64) -> f32 {
-    let (mut lo, mut hi) = (0.0f64, 80.0f64);
-    for _ in 0..60 {
-        let mid = 0.5 * (lo + hi);
-        if ir.response_curve(i, mid) > s {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    (0.5 * (lo + hi)) as f32
+    ir.robot().invert_response(i, s) as f32
 }
 
 impl LocalModel for AnalyticIsm {
     type Stop = AnalyticStop;
 
     fn prepare(&self, sensors: &[f32; N_SENSORS]) -> AnalyticStop {
-        let floor = self.params.floor_counts;
+        let floor = self.floor;
         AnalyticStop {
             range_mm: std::array::from_fn(|i| {
                 if sensors[i] > floor {
@@ -158,7 +165,7 @@ impl LocalModel for AnalyticIsm {
 
     fn eval(&self, stop: &AnalyticStop, x: f32, y: f32, _r_mm: f32) -> f32 {
         let p = &self.params;
-        if x * x + y * y <= (ROBOT_RADIUS_MM * ROBOT_RADIUS_MM) as f32 {
+        if x * x + y * y <= self.body_mm * self.body_mm {
             return p.p_free;
         }
         let l_prior = logit(p.prior);

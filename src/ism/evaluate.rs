@@ -141,11 +141,21 @@ pub fn random_valid_pose<R: Rng + ?Sized>(
     rng: &mut R,
     max_tries: usize,
 ) -> Option<Pose> {
+    random_valid_pose_for(world, rng, max_tries, ROBOT_RADIUS_MM)
+}
+
+/// [`random_valid_pose`] for a body of radius `radius_mm`.
+pub fn random_valid_pose_for<R: Rng + ?Sized>(
+    world: &World,
+    rng: &mut R,
+    max_tries: usize,
+    radius_mm: f64,
+) -> Option<Pose> {
     for _ in 0..max_tries {
         let x = rng.gen_range(0.0..world.size_mm[0]);
         let y = rng.gen_range(0.0..world.size_mm[1]);
         let theta = rng.gen_range(-std::f64::consts::PI..std::f64::consts::PI);
-        if world.disc_fits(x, y, ROBOT_RADIUS_MM) {
+        if world.disc_fits(x, y, radius_mm) {
             return Some(Pose::new(x, y, theta));
         }
     }

@@ -1,13 +1,13 @@
 //! Input features of the inverse sensor model, all scaled to [0, 1] (docs/FORMATS.md, inverse sensor model).
 
-use crate::constants::{IR_MAX, ISM_INPUTS, N_SENSORS};
+use crate::constants::{ISM_INPUTS, N_SENSORS};
 
-/// f0..f7 = s_i / 1023.
+/// f0..f7 = s_i / reading_max (the robot's largest reading: 1023 for the Khepera).
 #[inline]
-pub fn sensor_features(sensors: &[f32; N_SENSORS]) -> [f32; N_SENSORS] {
+pub fn sensor_features(sensors: &[f32; N_SENSORS], reading_max: f32) -> [f32; N_SENSORS] {
     let mut f = [0.0f32; N_SENSORS];
     for k in 0..N_SENSORS {
-        f[k] = sensors[k] / IR_MAX as f32;
+        f[k] = sensors[k] / reading_max;
     }
     f
 }
@@ -26,8 +26,14 @@ pub fn position_features(x: f32, y: f32, r_mm: f32) -> [f32; 4] {
 }
 
 /// All 12 features.
-pub fn features(sensors: &[f32; N_SENSORS], x: f32, y: f32, r_mm: f32) -> [f32; ISM_INPUTS] {
-    let s = sensor_features(sensors);
+pub fn features(
+    sensors: &[f32; N_SENSORS],
+    reading_max: f32,
+    x: f32,
+    y: f32,
+    r_mm: f32,
+) -> [f32; ISM_INPUTS] {
+    let s = sensor_features(sensors, reading_max);
     let p = position_features(x, y, r_mm);
     let mut f = [0.0f32; ISM_INPUTS];
     f[..N_SENSORS].copy_from_slice(&s);

@@ -22,6 +22,7 @@ use crate::error::top_level_key_line;
 use crate::ism::network::Network;
 use crate::limits::{ISM_RADIUS_RANGE_MM, MAX_WEIGHT};
 use crate::output::atomic;
+use crate::robot_description::RobotDescription;
 use crate::{Error, Result};
 
 /// The `format` string this build reads and writes.
@@ -61,6 +62,10 @@ pub struct Model {
     /// How it was trained (seed, world, target mode, patterns, MSE, …): a JSON object,
     /// kept as read.
     pub trained: Value,
+    /// The robot it was trained for (optional key `robot`, a robot description as JSON;
+    /// absent: the Khepera). Its largest reading scales the sensor features, and a log
+    /// of another robot is refused.
+    pub robot: RobotDescription,
 }
 
 impl Model {
@@ -216,12 +221,31 @@ impl Model {
             }
         };
 
+        let robot = match obj.get("robot") {
+            None => RobotDescription::khepera(),
+            Some(v) => {
+                let d: RobotDescription = serde_json::from_value(v.clone()).map_err(|e| {
+                    p.err("robot", "robot", format!("not a robot description: {e}"))
+                })?;
+                d.check()
+                    .map_err(|(field, m)| p.err("robot", &format!("robot.{field}"), m))?;
+                d
+            }
+        };
+
         Ok(Model {
-            network: Network { w1, b1, w2, b2 },
+            network: Network {
+                w1,
+                b1,
+                w2,
+                b2,
+                reading_max: robot.reading_max(),
+            },
             radius_mm,
             prior,
             fusion_reference,
             trained,
+            robot,
         })
     }
 
@@ -276,6 +300,15 @@ impl Model {
         if !self.trained.is_object() {
             return Err("trained must be a JSON object".into());
         }
+        self.robot
+            .check()
+            .map_err(|(field, m)| format!("robot.{field}: {m}"))?;
+        if self.network.reading_max != self.robot.reading_max() {
+            return Err(format!(
+                "the network scales readings by {} but its robot's largest reading is {}",
+                self.network.reading_max, self.robot.readings.max
+            ));
+        }
         Ok(())
     }
 
@@ -303,6 +336,13 @@ impl Model {
         s.push_str(&format!("  \"b1\": [{}],\n", list(&n.b1)));
         s.push_str(&format!("  \"w2\": [{}],\n", list(&n.w2)));
         s.push_str(&format!("  \"b2\": {},\n", num(n.b2)));
+        // A Khepera model's file stays as it always was.
+        if self.robot != RobotDescription::khepera() {
+            let robot = serde_json::to_string_pretty(&self.robot).map_err(|e| e.to_string())?;
+            s.push_str("  \"robot\": ");
+            s.push_str(&robot.replace('\n', "\n  "));
+            s.push_str(",\n");
+        }
         let trained = serde_json::to_string_pretty(&self.trained).map_err(|e| e.to_string())?;
         s.push_str("  \"trained\": ");
         s.push_str(&trained.replace('\n', "\n  "));

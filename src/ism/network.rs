@@ -21,6 +21,9 @@ pub struct Network {
     pub w2: [f32; ISM_HIDDEN],
     /// Output bias.
     pub b2: f32,
+    /// The reading that scales to feature 1: the robot's largest reading (1023 for the
+    /// Khepera), from the model's robot description.
+    pub reading_max: f32,
 }
 
 /// The logistic function 1 / (1 + e^(−z)), as the shader writes it.
@@ -37,9 +40,9 @@ pub fn logit(p: f32) -> f32 {
 
 impl Network {
     /// Sensor half of the first layer for one stop: `pre_j = b1[j] + Σ_{k<8} w1[j][k]·f_k`,
-    /// summed in k order, with f_k = s_k / 1023.
+    /// summed in k order, with f_k = s_k / reading_max (1023 for the Khepera).
     pub fn stop_pre(&self, sensors: &[f32; N_SENSORS]) -> [f32; ISM_HIDDEN] {
-        let f = features::sensor_features(sensors);
+        let f = features::sensor_features(sensors, self.reading_max);
         let mut pre = [0.0f32; ISM_HIDDEN];
         for j in 0..ISM_HIDDEN {
             let mut acc = self.b1[j];
@@ -90,7 +93,8 @@ impl Network {
 
     /// Probability that robot-frame point (x, y) mm is occupied, given averaged readings.
     pub fn predict(&self, sensors: &[f32; N_SENSORS], x: f32, y: f32, r_mm: f32) -> f32 {
-        self.forward(&features::features(sensors, x, y, r_mm)).1
+        self.forward(&features::features(sensors, self.reading_max, x, y, r_mm))
+            .1
     }
 
     /// All weights finite?
@@ -99,5 +103,6 @@ impl Network {
             && self.b1.iter().all(|v| v.is_finite())
             && self.w2.iter().all(|v| v.is_finite())
             && self.b2.is_finite()
+            && self.reading_max.is_finite()
     }
 }

@@ -101,6 +101,14 @@ impl SensorModel {
         }
     }
 
+    /// The robot it maps for.
+    pub fn robot(&self) -> &crate::robot_description::RobotDescription {
+        match self {
+            SensorModel::Learned(m) => &m.robot,
+            SensorModel::Analytic(a) => &a.robot,
+        }
+    }
+
     /// Which kind it is.
     pub fn kind(&self) -> IsmKind {
         match self {

@@ -154,6 +154,16 @@ pub fn apply_gradient(net: &mut Network, g: &Gradient, lr: f32) {
 
 /// Seeded initial weights: uniform in ±scale/√fan_in, b1 = 0, b2 = logit(prior).
 pub fn initial_network<R: Rng + ?Sized>(rng: &mut R, scale: f64, prior: f64) -> Network {
+    initial_network_for(rng, scale, prior, f32::from(crate::constants::IR_MAX))
+}
+
+/// [`initial_network`] for a robot whose largest reading is `reading_max`.
+pub fn initial_network_for<R: Rng + ?Sized>(
+    rng: &mut R,
+    scale: f64,
+    prior: f64,
+    reading_max: f32,
+) -> Network {
     let a1 = (scale / (ISM_INPUTS as f64).sqrt()) as f32;
     let a2 = (scale / (ISM_HIDDEN as f64).sqrt()) as f32;
     let mut w1 = [[0.0f32; ISM_INPUTS]; ISM_HIDDEN];
@@ -172,6 +182,7 @@ pub fn initial_network<R: Rng + ?Sized>(rng: &mut R, scale: f64, prior: f64) -> 
         b1: [0.0; ISM_HIDDEN],
         w2,
         b2: (p / (1.0 - p)).ln() as f32,
+        reading_max,
     }
 }
 
@@ -211,7 +222,12 @@ pub fn train(set: &TrainingSet, cfg: &TrainConfig, progress: &dyn Progress) -> T
     let mut block_rng = rng_for(5);
 
     let n = set.samples.len();
-    let mut net = initial_network(&mut init_rng, cfg.init_scale, set.occupied_share());
+    let mut net = initial_network_for(
+        &mut init_rng,
+        cfg.init_scale,
+        set.occupied_share(),
+        set.robot.reading_max(),
+    );
     let mut order: Vec<u32> = (0..n as u32).collect();
     let mut pos = n; // shuffle before the first sample
     let mut curve = Vec::new();
@@ -358,6 +374,7 @@ pub fn train_set_model(
         prior: prior as f32,
         fusion_reference: None,
         trained,
+        robot: set.robot.clone(),
     };
     Ok((model, out))
 }

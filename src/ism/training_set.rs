@@ -37,6 +37,7 @@ use crate::constants::{
 use crate::geometry::Pose;
 use crate::ism::features;
 use crate::robot::IrModel;
+use crate::robot_description::RobotDescription;
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -453,12 +454,25 @@ pub struct TrainingSet {
     pub samples: Vec<Sample>,
     /// Points drawn but left out (hidden, in the `visible` mode).
     pub hidden_dropped: usize,
+    /// The robot whose readings the patterns hold (its largest reading scales the
+    /// sensor features).
+    pub robot: RobotDescription,
 }
 
 impl TrainingSet {
     /// Builds the set: at each position, headings 0°, 5°, …; at each pose, one stop
     /// of 10 readings and `points_per_pattern` points uniform in the disc.
     pub fn build(world: &World, positions: &[TrainingPosition], cfg: SetConfig) -> TrainingSet {
+        TrainingSet::build_for(&IrModel::default(), world, positions, cfg)
+    }
+
+    /// [`TrainingSet::build`] with the readings of `ir`'s robot.
+    pub fn build_for(
+        ir: &IrModel,
+        world: &World,
+        positions: &[TrainingPosition],
+        cfg: SetConfig,
+    ) -> TrainingSet {
         let poses: Vec<(u32, Pose)> = positions
             .iter()
             .flat_map(|p| {
@@ -468,7 +482,7 @@ impl TrainingSet {
                 })
             })
             .collect();
-        TrainingSet::build_at(std::slice::from_ref(world), &poses, cfg)
+        TrainingSet::build_at_for(ir, std::slice::from_ref(world), &poses, cfg)
     }
 
     /// Builds the set at the given poses, each in `worlds[index]`: one stop of 10
@@ -477,10 +491,19 @@ impl TrainingSet {
     /// # Panics
     /// If a pose names a world index out of range (a bug in the caller).
     pub fn build_at(worlds: &[World], poses: &[(u32, Pose)], cfg: SetConfig) -> TrainingSet {
-        let ir = IrModel::default();
+        TrainingSet::build_at_for(&IrModel::default(), worlds, poses, cfg)
+    }
+
+    /// [`TrainingSet::build_at`] with the readings of `ir`'s robot.
+    pub fn build_at_for(
+        ir: &IrModel,
+        worlds: &[World],
+        poses: &[(u32, Pose)],
+        cfg: SetConfig,
+    ) -> TrainingSet {
         let mut read_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         read_rng.set_stream(1);
-        TrainingSet::build_with(worlds, poses, cfg, &mut |_, world, pose| {
+        TrainingSet::build_with(ir.robot(), worlds, poses, cfg, &mut |_, world, pose| {
             ir.read_stop(world, pose, &mut read_rng).1
         })
     }
@@ -494,19 +517,36 @@ impl TrainingSet {
         stops: &[(Pose, [f32; N_SENSORS])],
         cfg: SetConfig,
     ) -> TrainingSet {
+        TrainingSet::build_recorded_for(&RobotDescription::khepera(), world, stops, cfg)
+    }
+
+    /// [`TrainingSet::build_recorded`] for readings of `robot`.
+    pub fn build_recorded_for(
+        robot: &RobotDescription,
+        world: &World,
+        stops: &[(Pose, [f32; N_SENSORS])],
+        cfg: SetConfig,
+    ) -> TrainingSet {
         let poses: Vec<(u32, Pose)> = stops.iter().map(|&(p, _)| (0, p)).collect();
-        TrainingSet::build_with(std::slice::from_ref(world), &poses, cfg, &mut |i, _, _| {
-            stops[i].1
-        })
+        TrainingSet::build_with(
+            robot,
+            std::slice::from_ref(world),
+            &poses,
+            cfg,
+            &mut |i, _, _| stops[i].1,
+        )
     }
 
     /// The set at `poses` with the readings `read(i, world, pose)` gives for pose `i`.
     fn build_with(
+        robot: &RobotDescription,
         worlds: &[World],
         poses: &[(u32, Pose)],
         cfg: SetConfig,
         read: &mut dyn FnMut(usize, &World, Pose) -> [f32; N_SENSORS],
     ) -> TrainingSet {
+        let sensing = Sensing::of(robot);
+        let reading_max = robot.reading_max();
         let mut point_rng = ChaCha8Rng::seed_from_u64(cfg.seed);
         point_rng.set_stream(2);
         let r = f64::from(cfg.radius_mm);
@@ -535,7 +575,9 @@ impl TrainingSet {
                         hidden_dropped += 1;
                         continue;
                     }
-                    TargetMode::Sensed if !sensed(world, pose, w) => unknown.push(samples.len()),
+                    TargetMode::Sensed if !sensing.sensed(world, pose, w) => {
+                        unknown.push(samples.len())
+                    }
                     _ => {}
                 }
                 let target = if world.in_obstacle(w) { 1.0 } else { 0.0 };
@@ -544,7 +586,7 @@ impl TrainingSet {
                     pattern: idx,
                     local_mm: [lx, ly],
                     target,
-                    features: features::features(&sensors, lx, ly, cfg.radius_mm),
+                    features: features::features(&sensors, reading_max, lx, ly, cfg.radius_mm),
                 });
             }
         }
@@ -566,6 +608,7 @@ impl TrainingSet {
             patterns,
             samples,
             hidden_dropped,
+            robot: robot.clone(),
         }
     }
 
@@ -607,15 +650,25 @@ pub struct PoseSampling {
 /// The training poses in `worlds` (see [`PoseSampling`]): per world, in order, the run's
 /// stops then the random poses; each tagged with its world's index.
 pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, Pose)>> {
+    poses_in_worlds_for(&IrModel::default(), worlds, s)
+}
+
+/// [`poses_in_worlds`] for `ir`'s robot (its runs, its body, its silent readings).
+pub fn poses_in_worlds_for(
+    ir: &IrModel,
+    worlds: &[World],
+    s: &PoseSampling,
+) -> Result<Vec<(u32, Pose)>> {
     use crate::robot::simulator::{simulate, SimConfig};
-    let ir = IrModel::default();
+    let silent_at = ir.robot().readings.baseline + 5.0;
+    let radius = ir.robot().radius_mm;
     let mut out = Vec::with_capacity(worlds.len() * (s.run_stops + s.random_poses + s.near_poses));
     for (i, world) in worlds.iter().enumerate() {
         let seed = s.seed.wrapping_add(i as u64);
         let mut keep_rng = ChaCha8Rng::seed_from_u64(seed);
         keep_rng.set_stream(7);
         let mut keep = |p: &Pose| {
-            let silent = ir.expected_all(world, *p).iter().all(|&m| m <= 5.0);
+            let silent = ir.expected_all(world, *p).iter().all(|&m| m <= silent_at);
             !silent || keep_rng.gen::<f64>() < s.silent_keep
         };
         let mut picked = Vec::new();
@@ -625,7 +678,7 @@ pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, P
                 seed,
                 ..SimConfig::default()
             };
-            let (log, _) = simulate(world, &IrModel::default(), &cfg);
+            let (log, _) = simulate(world, ir, &cfg);
             picked.extend(log.stops.iter().filter_map(|st| st.true_pose));
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -637,7 +690,7 @@ pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, P
             ))
         };
         for _ in 0..s.random_poses {
-            let p = crate::ism::evaluate::random_valid_pose(world, &mut rng, 10_000)
+            let p = crate::ism::evaluate::random_valid_pose_for(world, &mut rng, 10_000, radius)
                 .ok_or_else(none)?;
             picked.push(p);
         }
@@ -647,9 +700,10 @@ pub fn poses_in_worlds(worlds: &[World], s: &PoseSampling) -> Result<Vec<(u32, P
             if near == s.near_poses {
                 break;
             }
-            let p = crate::ism::evaluate::random_valid_pose(world, &mut rng, 10_000)
+            let p = crate::ism::evaluate::random_valid_pose_for(world, &mut rng, 10_000, radius)
                 .ok_or_else(none)?;
-            if nearest_surface_mm(world, p.x, p.y) <= 90.0 {
+            // 29–90 mm for the Khepera: the body plus the sensors' reach.
+            if nearest_surface_mm(world, p.x, p.y) <= radius + (90.0 - ROBOT_RADIUS_MM) {
                 picked.push(p);
                 near += 1;
             }
@@ -677,30 +731,61 @@ pub const SENSED_WOOD_RANGE_MM: f64 = 60.0;
 /// within the sensor's range for its reflectivity (a face that gives a reading), or no
 /// farther than the wood range and the first surface (free space a silent sensor vouches for).
 pub fn sensed(world: &World, pose: Pose, q: [f64; 2]) -> bool {
-    if (q[0] - pose.x).hypot(q[1] - pose.y) <= ROBOT_RADIUS_MM {
-        return true;
+    Sensing::of(&RobotDescription::khepera()).sensed(world, pose, q)
+}
+
+/// What [`sensed`] needs of a robot: its sensor mounts, body radius and wood range
+/// (the Khepera's [`SENSED_WOOD_RANGE_MM`]; for another robot the distance at which a
+/// wood wall still reads 10 counts above the baseline on sensor 0).
+struct Sensing {
+    mounts: [([f64; 2], f64); N_SENSORS],
+    radius_mm: f64,
+    wood_range_mm: f64,
+}
+
+impl Sensing {
+    fn of(robot: &RobotDescription) -> Sensing {
+        let wood_range_mm = if *robot == RobotDescription::khepera() {
+            SENSED_WOOD_RANGE_MM
+        } else {
+            robot.invert_response(0, robot.readings.baseline + 10.0)
+        };
+        Sensing {
+            mounts: std::array::from_fn(|i| (robot.mount(i).0, robot.direction_rad(i))),
+            radius_mm: robot.radius_mm,
+            wood_range_mm,
+        }
     }
-    let cos_cone = SENSED_CONE_DEG.to_radians().cos();
-    (0..N_SENSORS).any(|i| {
-        let (origin, dir) = crate::robot::khepera::sensor_in_world(pose, i);
-        let v = [q[0] - origin[0], q[1] - origin[1]];
-        let d = v[0].hypot(v[1]);
-        if d < 1e-9 {
+
+    /// [`sensed`] for this robot.
+    fn sensed(&self, world: &World, pose: Pose, q: [f64; 2]) -> bool {
+        if (q[0] - pose.x).hypot(q[1] - pose.y) <= self.radius_mm {
             return true;
         }
-        let u = [v[0] / d, v[1] / d];
-        if u[0] * dir.cos() + u[1] * dir.sin() < cos_cone {
-            return false;
-        }
-        let reach = |refl: f64| (SENSED_WOOD_RANGE_MM + 10.0) * refl.sqrt() - 10.0;
-        match world.ray_cast(origin, u, d + SENSED_FACE_MM) {
-            Some(hit) if hit.distance_mm <= reach(hit.reflectivity) => {
-                d <= hit.distance_mm + SENSED_FACE_MM
+        let wood_range = self.wood_range_mm;
+        let cos_cone = SENSED_CONE_DEG.to_radians().cos();
+        (0..N_SENSORS).any(|i| {
+            let (p, a) = self.mounts[i];
+            let (origin, dir) = (pose.to_world(p), pose.theta + a);
+            let v = [q[0] - origin[0], q[1] - origin[1]];
+            let d = v[0].hypot(v[1]);
+            if d < 1e-9 {
+                return true;
             }
-            Some(hit) => d <= hit.distance_mm.min(SENSED_WOOD_RANGE_MM),
-            None => d <= SENSED_WOOD_RANGE_MM,
-        }
-    })
+            let u = [v[0] / d, v[1] / d];
+            if u[0] * dir.cos() + u[1] * dir.sin() < cos_cone {
+                return false;
+            }
+            let reach = |refl: f64| (wood_range + 10.0) * refl.sqrt() - 10.0;
+            match world.ray_cast(origin, u, d + SENSED_FACE_MM) {
+                Some(hit) if hit.distance_mm <= reach(hit.reflectivity) => {
+                    d <= hit.distance_mm + SENSED_FACE_MM
+                }
+                Some(hit) => d <= hit.distance_mm.min(wood_range),
+                None => d <= wood_range,
+            }
+        })
+    }
 }
 
 /// A point uniform in the disc of radius `r` (mm): ρ = r·√u, φ uniform.

@@ -6,7 +6,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::pose::Pose;
 use crate::odometry::calibration::Calibration;
-use crate::odometry::wheel_model::odometry_step;
+use crate::odometry::kinematics::Kinematics;
+use crate::odometry::wheel_model::odometry_step_with;
 
 /// Travel since the last calibration, in raw encoder counts (paper §IV-A).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -41,21 +42,29 @@ pub struct Odometry {
     pub pose: Pose,
     /// Travel since the last calibration (or since the start).
     pub travel: Travel,
+    /// The nominal drive geometry the counts are integrated with.
+    pub kinematics: Kinematics,
 }
 
 impl Odometry {
     /// Starts at `start` (known exactly, as at the start of a run) with zero travel.
     pub fn new(calibration: Calibration, start: Pose) -> Self {
+        Odometry::with_kinematics(calibration, start, Kinematics::KHEPERA)
+    }
+
+    /// [`Odometry::new`] for a robot with drive geometry `kinematics`.
+    pub fn with_kinematics(calibration: Calibration, start: Pose, kinematics: Kinematics) -> Self {
         Odometry {
             calibration,
             pose: start,
             travel: Travel::default(),
+            kinematics,
         }
     }
 
     /// Integrates one step of encoder counts (Δc_l, Δc_r) and adds it to the travel.
     pub fn step(&mut self, dc_l: i32, dc_r: i32) {
-        self.pose = odometry_step(self.pose, dc_l, dc_r, &self.calibration);
+        self.pose = odometry_step_with(self.pose, dc_l, dc_r, &self.calibration, &self.kinematics);
         self.travel.add(dc_l, dc_r);
     }
 

@@ -101,7 +101,12 @@ impl RecalibrationPolicy {
 
     /// The criterion for `travel`, mm: `MM_PER_COUNT·(a·T + c·R)`.
     pub fn measure_mm(&self, travel: &Travel) -> f64 {
-        MM_PER_COUNT
+        self.measure_mm_with(travel, MM_PER_COUNT)
+    }
+
+    /// [`RecalibrationPolicy::measure_mm`] for a robot with `mm_per_count`.
+    pub fn measure_mm_with(&self, travel: &Travel, mm_per_count: f64) -> f64 {
+        mm_per_count
             * (self.a * travel.translation_counts as f64 + self.c * travel.rotation_counts as f64)
     }
 
@@ -132,7 +137,7 @@ impl RecalibrationPolicy {
             after,
             truth,
             travel: odo.travel,
-            measure_mm: self.measure_mm(&odo.travel),
+            measure_mm: self.measure_mm_with(&odo.travel, odo.kinematics.mm_per_count),
         };
         odo.reset_pose(after);
         correction
@@ -146,7 +151,9 @@ impl RecalibrationPolicy {
         truth: Pose,
         rng: &mut R,
     ) -> Option<PoseCorrection> {
-        if self.is_due(&odo.travel) {
+        if self.enabled()
+            && self.measure_mm_with(&odo.travel, odo.kinematics.mm_per_count) >= self.threshold_mm
+        {
             Some(self.calibrate(odo, truth, rng))
         } else {
             None

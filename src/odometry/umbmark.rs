@@ -56,10 +56,10 @@
 use rand::Rng;
 use serde::Serialize;
 
-use crate::constants::{MM_PER_COUNT, WHEELBASE_MM};
 use crate::error::{Error, Result};
 use crate::geometry::pose::{wrap_angle, Pose};
 use crate::odometry::calibration::Calibration;
+use crate::odometry::kinematics::Kinematics;
 use crate::odometry::pose_estimate::Odometry;
 use crate::odometry::wheels::WheelParams;
 
@@ -99,6 +99,9 @@ pub struct UmbmarkConfig {
     pub passes: usize,
     /// Largest step, counts per wheel (default [`DEFAULT_STEP_COUNTS`]).
     pub max_step_counts: i32,
+    /// The robot's nominal drive geometry (default: the Khepera's).
+    #[serde(skip)]
+    pub kinematics: Kinematics,
 }
 
 impl Default for UmbmarkConfig {
@@ -108,6 +111,7 @@ impl Default for UmbmarkConfig {
             runs: DEFAULT_RUNS,
             passes: DEFAULT_PASSES,
             max_step_counts: DEFAULT_STEP_COUNTS,
+            kinematics: Kinematics::KHEPERA,
         }
     }
 }
@@ -115,11 +119,12 @@ impl Default for UmbmarkConfig {
 impl UmbmarkConfig {
     /// Checks the parameters; errors are [`Error::Usage`] naming the option.
     pub fn validate(&self) -> Result<()> {
-        if !(self.side_mm.is_finite() && self.side_mm >= 2.0 * WHEELBASE_MM) {
+        let b = self.kinematics.wheelbase_mm;
+        if !(self.side_mm.is_finite() && self.side_mm >= 2.0 * b) {
             return Err(Error::Usage(format!(
                 "side-mm = {}: must be finite and at least {} mm (two wheelbases)",
                 self.side_mm,
-                2.0 * WHEELBASE_MM
+                2.0 * b
             )));
         }
         if self.runs == 0 {
@@ -174,6 +179,7 @@ impl RunEnd {
 /// The robot during a run: true pose, odometry, wheels and random stream.
 struct Runner<'a, R: Rng + ?Sized> {
     wheels: &'a WheelParams,
+    kin: Kinematics,
     truth: Pose,
     odo: Odometry,
     max_counts: i32,
@@ -183,7 +189,9 @@ struct Runner<'a, R: Rng + ?Sized> {
 
 impl<R: Rng + ?Sized> Runner<'_, R> {
     fn step(&mut self, dc_l: i32, dc_r: i32) {
-        self.truth = self.wheels.step(self.truth, dc_l, dc_r, self.rng);
+        self.truth = self
+            .wheels
+            .step_with(&self.kin, self.truth, dc_l, dc_r, self.rng);
         self.odo.step(dc_l, dc_r);
         self.steps += 1;
     }
@@ -192,8 +200,9 @@ impl<R: Rng + ?Sized> Runner<'_, R> {
     /// down to the step limit.
     fn counts_for(&self, s_l: f64, s_r: f64) -> (i32, i32) {
         let cal = &self.odo.calibration;
-        let mut c_l = s_l / (MM_PER_COUNT * cal.left_factor());
-        let mut c_r = s_r / (MM_PER_COUNT * cal.right_factor());
+        let mm = self.kin.mm_per_count;
+        let mut c_l = s_l / (mm * cal.left_factor());
+        let mut c_r = s_r / (mm * cal.right_factor());
         let big = c_l.abs().max(c_r.abs());
         let limit = f64::from(self.max_counts);
         if big > limit {
@@ -208,8 +217,8 @@ impl<R: Rng + ?Sized> Runner<'_, R> {
     /// `length` mm along it are covered.
     fn leg(&mut self, corner: [f64; 2], heading: f64, length: f64) {
         let (uy, ux) = heading.sin_cos();
-        let b = self.odo.calibration.wheelbase_mm();
-        let tol = 0.5 * MM_PER_COUNT;
+        let b = self.odo.calibration.eb * self.kin.wheelbase_mm;
+        let tol = 0.5 * self.kin.mm_per_count;
         for _ in 0..MAX_STEPS_PER_SEGMENT {
             let rx = self.odo.pose.x - corner[0];
             let ry = self.odo.pose.y - corner[1];
@@ -220,7 +229,7 @@ impl<R: Rng + ?Sized> Runner<'_, R> {
             let lateral = ux * ry - uy * rx; // left of the line positive
             let target = heading - (lateral / LOOKAHEAD_MM).atan();
             let dth = wrap_angle(target - self.odo.pose.theta).clamp(-0.2, 0.2);
-            let d = remaining.min(f64::from(self.max_counts) * MM_PER_COUNT);
+            let d = remaining.min(f64::from(self.max_counts) * self.kin.mm_per_count);
             let (c_l, c_r) = self.counts_for(d - 0.5 * dth * b, d + 0.5 * dth * b);
             if c_l == 0 && c_r == 0 {
                 return;
@@ -231,7 +240,7 @@ impl<R: Rng + ?Sized> Runner<'_, R> {
 
     /// Turns on the spot, by odometry, to `heading`.
     fn turn_to(&mut self, heading: f64) {
-        let b = self.odo.calibration.wheelbase_mm();
+        let b = self.odo.calibration.eb * self.kin.wheelbase_mm;
         for _ in 0..MAX_STEPS_PER_SEGMENT {
             let e = wrap_angle(heading - self.odo.pose.theta);
             let s = 0.5 * e * b;
@@ -254,14 +263,36 @@ pub fn drive_square<R: Rng + ?Sized>(
     max_step_counts: i32,
     rng: &mut R,
 ) -> RunEnd {
+    drive_square_with(
+        &Kinematics::KHEPERA,
+        wheels,
+        cal,
+        direction,
+        side_mm,
+        max_step_counts,
+        rng,
+    )
+}
+
+/// [`drive_square`] for a robot with drive geometry `kin`.
+pub fn drive_square_with<R: Rng + ?Sized>(
+    kin: &Kinematics,
+    wheels: &WheelParams,
+    cal: &Calibration,
+    direction: Direction,
+    side_mm: f64,
+    max_step_counts: i32,
+    rng: &mut R,
+) -> RunEnd {
     let turn = match direction {
         Direction::Ccw => std::f64::consts::FRAC_PI_2,
         Direction::Cw => -std::f64::consts::FRAC_PI_2,
     };
     let mut runner = Runner {
         wheels,
+        kin: *kin,
         truth: Pose::default(),
-        odo: Odometry::new(*cal, Pose::default()),
+        odo: Odometry::with_kinematics(*cal, Pose::default(), *kin),
         max_counts: max_step_counts,
         steps: 0,
         rng,
@@ -295,6 +326,9 @@ pub struct Experiment {
     pub cw: Vec<RunEnd>,
     /// Counter-clockwise runs.
     pub ccw: Vec<RunEnd>,
+    /// The robot's nominal drive geometry.
+    #[serde(skip)]
+    pub kinematics: Kinematics,
 }
 
 /// What one experiment says about the calibration it ran with.
@@ -324,7 +358,8 @@ impl Experiment {
         let mut cw = Vec::with_capacity(cfg.runs);
         let mut ccw = Vec::with_capacity(cfg.runs);
         for _ in 0..cfg.runs {
-            cw.push(drive_square(
+            cw.push(drive_square_with(
+                &cfg.kinematics,
                 wheels,
                 cal,
                 Direction::Cw,
@@ -332,7 +367,8 @@ impl Experiment {
                 cfg.max_step_counts,
                 rng,
             ));
-            ccw.push(drive_square(
+            ccw.push(drive_square_with(
+                &cfg.kinematics,
                 wheels,
                 cal,
                 Direction::Ccw,
@@ -346,6 +382,7 @@ impl Experiment {
             side_mm: cfg.side_mm,
             cw,
             ccw,
+            kinematics: cfg.kinematics,
         }
     }
 
@@ -379,7 +416,7 @@ impl Experiment {
         let beta = 0.5 * ((x_cw - x_ccw) + (y_cw + y_ccw)) / (-4.0 * l);
         let half_pi = std::f64::consts::FRAC_PI_2;
         let eb_res = half_pi / (half_pi - alpha);
-        let b_true = self.calibration.wheelbase_mm() * eb_res;
+        let b_true = self.calibration.eb * self.kinematics.wheelbase_mm * eb_res;
         // b/(2R) with R = (L/2)/sin(β/2); finite for β = 0.
         let q = b_true * (0.5 * beta).sin() / l;
         let ed_res = (1.0 + q) / (1.0 - q);

@@ -16,6 +16,7 @@
 use crate::constants::MM_PER_COUNT;
 use crate::geometry::pose::{wrap_angle, Pose};
 use crate::odometry::calibration::Calibration;
+use crate::odometry::kinematics::Kinematics;
 
 /// Encoder counts to mm (paper §II: 1/12 mm per count).
 pub fn counts_to_mm(counts: f64) -> f64 {
@@ -39,12 +40,24 @@ pub fn wheel_model_step(pose: Pose, s_l: f64, s_r: f64, b_mm: f64) -> Pose {
 /// converted to mm, and integrated by [`wheel_model_step`] with the corrected wheelbase
 /// `E_b·b` (paper (4)). With [`Calibration::nominal`] this is the plain wheel model.
 pub fn odometry_step(pose: Pose, dc_l: i32, dc_r: i32, cal: &Calibration) -> Pose {
+    odometry_step_with(pose, dc_l, dc_r, cal, &Kinematics::KHEPERA)
+}
+
+/// [`odometry_step`] for a robot with drive geometry `kin` (its nominal wheelbase and
+/// mm per count).
+pub fn odometry_step_with(
+    pose: Pose,
+    dc_l: i32,
+    dc_r: i32,
+    cal: &Calibration,
+    kin: &Kinematics,
+) -> Pose {
     let (c_l, c_r) = cal.correct_counts(f64::from(dc_l), f64::from(dc_r));
     wheel_model_step(
         pose,
-        counts_to_mm(c_l),
-        counts_to_mm(c_r),
-        cal.wheelbase_mm(),
+        c_l * kin.mm_per_count,
+        c_r * kin.mm_per_count,
+        cal.eb * kin.wheelbase_mm,
     )
 }
 

@@ -13,9 +13,10 @@
 use rand::Rng;
 use rand_distr::StandardNormal;
 
-use crate::constants::{MM_PER_COUNT, WHEELBASE_MM};
+use crate::constants::WHEELBASE_MM;
 use crate::error::{Error, Result};
 use crate::geometry::pose::{wrap_angle, Pose};
+use crate::odometry::kinematics::Kinematics;
 
 /// Default E_d = D_R/D_L: the right wheel 1 % larger than the left (our choice).
 /// Uncorrected, with the default E_b, a straight path bends left by 1.05° per 100 mm
@@ -113,12 +114,28 @@ impl WheelParams {
         self.eb * WHEELBASE_MM
     }
 
+    /// Actual wheelbase of a robot with drive geometry `kin`, mm: `E_b × b`.
+    pub fn wheelbase_mm_with(&self, kin: &Kinematics) -> f64 {
+        self.eb * kin.wheelbase_mm
+    }
+
     /// The distances (left, right) in mm that the wheels actually roll for encoder
     /// counts (Δc_l, Δc_r), slip included. Always draws two standard normals from
     /// `rng` (also when slip is 0 or a count is 0), so the random stream does not
     /// depend on the path.
     pub fn wheel_travel_mm<R: Rng + ?Sized>(
         &self,
+        dc_l: i32,
+        dc_r: i32,
+        rng: &mut R,
+    ) -> (f64, f64) {
+        self.wheel_travel_mm_with(&Kinematics::KHEPERA, dc_l, dc_r, rng)
+    }
+
+    /// [`WheelParams::wheel_travel_mm`] for a robot with drive geometry `kin`.
+    pub fn wheel_travel_mm_with<R: Rng + ?Sized>(
+        &self,
+        kin: &Kinematics,
         dc_l: i32,
         dc_r: i32,
         rng: &mut R,
@@ -130,8 +147,8 @@ impl WheelParams {
         let f_l = (1.0 + self.slip * n_l).max(0.0);
         let f_r = (1.0 + self.slip * n_r).max(0.0);
         (
-            f64::from(dc_l) * MM_PER_COUNT * self.left_factor() * f_l,
-            f64::from(dc_r) * MM_PER_COUNT * self.right_factor() * f_r,
+            f64::from(dc_l) * kin.mm_per_count * self.left_factor() * f_l,
+            f64::from(dc_r) * kin.mm_per_count * self.right_factor() * f_r,
         )
     }
 
@@ -140,8 +157,20 @@ impl WheelParams {
     /// integrated exactly as an arc (see [`arc_step`]). θ of the result is wrapped to
     /// (−π, π].
     pub fn step<R: Rng + ?Sized>(&self, pose: Pose, dc_l: i32, dc_r: i32, rng: &mut R) -> Pose {
-        let (s_l, s_r) = self.wheel_travel_mm(dc_l, dc_r, rng);
-        arc_step(pose, s_l, s_r, self.wheelbase_mm())
+        self.step_with(&Kinematics::KHEPERA, pose, dc_l, dc_r, rng)
+    }
+
+    /// [`WheelParams::step`] for a robot with drive geometry `kin`.
+    pub fn step_with<R: Rng + ?Sized>(
+        &self,
+        kin: &Kinematics,
+        pose: Pose,
+        dc_l: i32,
+        dc_r: i32,
+        rng: &mut R,
+    ) -> Pose {
+        let (s_l, s_r) = self.wheel_travel_mm_with(kin, dc_l, dc_r, rng);
+        arc_step(pose, s_l, s_r, self.wheelbase_mm_with(kin))
     }
 }
 

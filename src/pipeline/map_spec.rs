@@ -27,10 +27,12 @@ use crate::pipeline::backend::BackendChoice;
 use crate::pipeline::extent::{MapExtent, MapGrid, StopsOutside, AUTO_MARGIN_MM};
 use crate::pipeline::map_job::{json_f32, select_stops, MapOptions, SelectedStops};
 use crate::pipeline::refinement::{needs_refinement, refine_if_needed, Refinement};
+use crate::pipeline::stop_selection::select_stops_for;
 use crate::pipeline::stop_selection::{
     PoseSource, RepeatPolicy, RepeatRule, SaturationPolicy, StopPolicy,
 };
 use crate::refine::Scorer;
+use crate::robot_description::{RobotDescription, DEFAULT_ROBOT};
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
@@ -736,6 +738,40 @@ impl MapSpec {
         }
     }
 
+    /// Loads the inverse sensor model for a log of robot `robot` (its name): without
+    /// a model file, the built-in model for that robot (`builtin:default` for the
+    /// Khepera, `builtin:epuck` for the e-puck); the analytic model on that robot's
+    /// curves. A model trained for another robot is refused.
+    pub fn load_model_for(&self, robot: &str) -> Result<SensorModel> {
+        let model = match &self.sensor {
+            SensorSpec::Network(None) if robot != DEFAULT_ROBOT => {
+                let name = builtin_model_for(robot)?;
+                SensorModel::Learned(Model::builtin(name)?)
+            }
+            SensorSpec::Network(m) => SensorModel::Learned(Model::load_or_default(m.as_deref())?),
+            SensorSpec::Analytic if robot != DEFAULT_ROBOT => {
+                let d = RobotDescription::builtin(robot).map_err(|_| {
+                    Error::Usage(format!(
+                        "the analytic model needs a built-in robot, and {robot:?} is not one: map with a model trained for it (`model`)"
+                    ))
+                })?;
+                SensorModel::Analytic(AnalyticIsm::for_robot(&d))
+            }
+            SensorSpec::Analytic => SensorModel::Analytic(AnalyticIsm::default_model()),
+        };
+        check_model_robot(&model, robot, &self.model_source_for(robot))?;
+        Ok(model)
+    }
+
+    /// [`MapSpec::model_source`] for a log of robot `robot`.
+    pub fn model_source_for(&self, robot: &str) -> String {
+        match &self.sensor {
+            SensorSpec::Network(None) if robot != DEFAULT_ROBOT => builtin_model_for(robot)
+                .map_or_else(|_| self.model_source(), |n| format!("builtin:{n}")),
+            _ => self.model_source(),
+        }
+    }
+
     /// Where the model came from, for `metrics.json`.
     pub fn model_source(&self) -> String {
         match &self.sensor {
@@ -929,18 +965,31 @@ impl MapSpec {
         world: Option<&World>,
         log: &RunLog,
         log_path: &Path,
-        radius_mm: f32,
+        model: &SensorModel,
         scorer: Option<&mut dyn Scorer>,
     ) -> Result<MapPlan> {
+        let radius_mm = model.radius_mm();
         // The options first: a bad one is refused before the refinement's seconds.
         self.options(world)?;
+        let robot = log
+            .header
+            .robot_name()
+            .map_err(|m| Error::parse(log_path, 1, "robot", m))?;
+        check_model_robot(model, &robot, &self.model_source_for(&robot))
+            .map_err(|e| Error::invalid(log_path, e.to_string()))?;
+        check_readings(log, log_path, model.robot())?;
         if log.stops.is_empty() {
             check_fusable(log, &SelectedStops::default(), log_path)?;
         }
-        let refined = refine_if_needed(log, log_path, self.poses, scorer)?;
+        let refined = refine_if_needed(log, log_path, self.poses, model.robot(), scorer)?;
         let log = refined.as_ref().map_or(log, |(l, _)| l);
         let options = self.options_for_log(world, log, log_path, radius_mm)?;
-        let selected = select_stops(log, &options.stop_policy(), log_path)?;
+        let selected = select_stops_for(
+            log,
+            &options.stop_policy(),
+            model.robot().reading_max(),
+            log_path,
+        )?;
         check_fusable(log, &selected, log_path)?;
         let grid = MapGrid {
             cols: options.cols,
@@ -1185,4 +1234,50 @@ mod tests {
         };
         assert_eq!(k.spec().unwrap().sensor, SensorSpec::Analytic);
     }
+}
+
+/// The built-in model for a built-in robot: `default` for the Khepera, else the
+/// robot's own name.
+pub fn builtin_model_for(robot: &str) -> Result<&'static str> {
+    if robot == DEFAULT_ROBOT {
+        return Ok(BUILTIN_MODELS[0].0);
+    }
+    BUILTIN_MODELS
+        .iter()
+        .map(|(n, _, _)| *n)
+        .find(|n| *n == robot)
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "no built-in model for robot {robot:?}: give a model trained for it (`model`; gridfuse train --robot)"
+            ))
+        })
+}
+
+/// A model trained for another robot than the log's is refused.
+pub fn check_model_robot(model: &SensorModel, robot: &str, source: &str) -> Result<()> {
+    let trained_for = &model.robot().name;
+    if trained_for != robot {
+        return Err(Error::Usage(format!(
+            "the log's robot is {robot:?} but the model {source} was trained for {trained_for:?}: map it with a model for {robot:?}"
+        )));
+    }
+    Ok(())
+}
+
+/// Every reading within the robot's range (a log of a robot that is not built in is
+/// checked here, once its description is known).
+fn check_readings(log: &RunLog, log_path: &Path, robot: &RobotDescription) -> Result<()> {
+    let max = robot.reading_max();
+    for s in &log.stops {
+        if let Some(v) = s.sensors.iter().find(|&&v| v > max) {
+            return Err(Error::invalid(
+                log_path,
+                format!(
+                    "stop {}: reading {v} is beyond robot {:?}'s largest reading {max}",
+                    s.stop, robot.name
+                ),
+            ));
+        }
+    }
+    Ok(())
 }

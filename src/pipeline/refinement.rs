@@ -9,6 +9,7 @@ use serde::Serialize;
 
 use crate::geometry::Pose;
 use crate::refine::{CpuScorer, PoseRefiner, RefineInput, RefineParams, RefineReport, Scorer};
+use crate::robot_description::RobotDescription;
 use crate::runlog::RunLog;
 use crate::{Error, Result};
 
@@ -111,13 +112,35 @@ pub fn refine_log(
     params: RefineParams,
     scorer: &mut dyn Scorer,
 ) -> Result<(RunLog, Refinement)> {
+    let name = log
+        .header
+        .robot_name()
+        .map_err(|m| Error::parse(log_path, 1, "robot", m))?;
+    let robot = RobotDescription::builtin(&name).map_err(|_| {
+        Error::invalid(
+            log_path,
+            format!("robot {name:?} is not built in: refining its poses needs its description (map it with its model)"),
+        )
+    })?;
+    refine_log_for(log, log_path, params, &robot, scorer)
+}
+
+/// [`refine_log`] for a log of the described robot (its sensor mounts and curves).
+pub fn refine_log_for(
+    log: &RunLog,
+    log_path: &Path,
+    params: RefineParams,
+    robot: &RobotDescription,
+    scorer: &mut dyn Scorer,
+) -> Result<(RunLog, Refinement)> {
     if log.stops.is_empty() {
         return Err(Error::invalid(
             log_path,
             "the log has no stops (a header line and nothing after it): nothing to refine",
         ));
     }
-    let input = RefineInput::from_log(log);
+    let mut input = RefineInput::from_log(log);
+    input.robot = robot.clone();
     let refined = PoseRefiner::new(params, scorer).refine(&input)?;
     let mut out = log.clone();
     for (s, p) in out.stops.iter_mut().zip(&refined.poses) {
@@ -138,6 +161,7 @@ pub fn refine_if_needed(
     log: &RunLog,
     log_path: &Path,
     source: PoseSource,
+    robot: &RobotDescription,
     scorer: Option<&mut dyn Scorer>,
 ) -> Result<Option<(RunLog, Refinement)>> {
     if source != PoseSource::Refined || !needs_refinement(log) {
@@ -148,5 +172,5 @@ pub fn refine_if_needed(
         Some(s) => s,
         None => &mut cpu,
     };
-    refine_log(log, log_path, RefineParams::default(), scorer).map(Some)
+    refine_log_for(log, log_path, RefineParams::default(), robot, scorer).map(Some)
 }

@@ -205,6 +205,16 @@ pub struct StopPolicy {
 /// needs every stop to have a true pose, `--poses refined` a refined one (an error
 /// naming the stop otherwise; [`crate::pipeline::refinement`] fills them in).
 pub fn select_stops(log: &RunLog, policy: &StopPolicy, log_path: &Path) -> Result<SelectedStops> {
+    select_stops_for(log, policy, IR_MAX as f32, log_path)
+}
+
+/// [`select_stops`] for a robot whose readings saturate at `reading_max`.
+pub fn select_stops_for(
+    log: &RunLog,
+    policy: &StopPolicy,
+    reading_max: f32,
+    log_path: &Path,
+) -> Result<SelectedStops> {
     let mut out = Vec::with_capacity(log.stops.len());
     let mut skipped_saturated = 0;
     let mut skipped_repeats = 0;
@@ -214,7 +224,7 @@ pub fn select_stops(log: &RunLog, policy: &StopPolicy, log_path: &Path) -> Resul
     };
     for s in &log.stops {
         if policy.saturation == SaturationPolicy::Skip
-            && s.sensors.iter().any(|&v| v >= IR_MAX as f32)
+            && s.sensors.iter().any(|&v| v >= reading_max)
         {
             skipped_saturated += 1;
             continue;

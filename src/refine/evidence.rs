@@ -15,9 +15,9 @@
 //! axis up to [`EvidenceParams::free_beam_mm`] (less than the ~60 mm a wood wall
 //! would still be seen at: a dark surface reads nothing from closer).
 
-use crate::constants::{IR_MAX, N_SENSORS, ROBOT_RADIUS_MM};
+use crate::constants::{N_SENSORS, ROBOT_RADIUS_MM};
 use crate::ism::analytic::AnalyticIsm;
-use crate::robot::khepera::sensor_mount;
+use crate::robot_description::RobotDescription;
 
 /// How readings become points (defaults: [`EvidenceParams::default`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -63,6 +63,11 @@ pub struct StopEvidence {
 pub struct EvidenceModel {
     /// Settings.
     pub params: EvidenceParams,
+    /// Readings at or above this are saturated (the robot's largest reading), counts.
+    saturated: f32,
+    /// Readings above this detect a surface: the robot's baseline plus
+    /// [`EvidenceParams::detect_counts`], counts.
+    detect: f32,
     ranges: AnalyticIsm,
     mounts: [([f32; 2], [f32; 2]); N_SENSORS],
     footprint: Vec<[f32; 2]>,
@@ -71,8 +76,15 @@ pub struct EvidenceModel {
 impl EvidenceModel {
     /// The model on the simulator's calibration curves.
     pub fn new(params: EvidenceParams) -> EvidenceModel {
+        EvidenceModel::for_robot(&RobotDescription::khepera(), params)
+    }
+
+    /// The model on a described robot's mounts and calibration curves. The footprint
+    /// follows its body: `footprint_mm` less the Khepera's 29 mm plus the robot's radius.
+    pub fn for_robot(robot: &RobotDescription, mut params: EvidenceParams) -> EvidenceModel {
+        params.footprint_mm += robot.radius_mm as f32 - ROBOT_RADIUS_MM as f32;
         let mounts = std::array::from_fn(|i| {
-            let (p, d) = sensor_mount(i);
+            let (p, d) = robot.mount(i);
             ([p[0] as f32, p[1] as f32], [d[0] as f32, d[1] as f32])
         });
         // A square lattice over the footprint disc.
@@ -89,7 +101,9 @@ impl EvidenceModel {
         }
         EvidenceModel {
             params,
-            ranges: AnalyticIsm::default_model(),
+            saturated: robot.reading_max(),
+            detect: robot.readings.baseline as f32 + params.detect_counts,
+            ranges: AnalyticIsm::for_robot(robot),
             mounts,
             footprint,
         }
@@ -105,9 +119,9 @@ impl EvidenceModel {
         for i in 0..N_SENSORS {
             let s = sensors[i];
             let (pos, dir) = self.mounts[i];
-            let free_to = if s >= IR_MAX as f32 {
+            let free_to = if s >= self.saturated {
                 0.0
-            } else if s > p.detect_counts {
+            } else if s > self.detect {
                 let r = self.ranges.range_mm(i, s);
                 ev.hits.push([pos[0] + r * dir[0], pos[1] + r * dir[1]]);
                 r - p.free_margin_mm

@@ -248,6 +248,8 @@ pub struct RefineInput {
     pub fixes: Vec<Option<[f64; 3]>>,
     /// Per stop: whether its `fixes` jump is known (a log's `correction` field).
     pub jump_known: Vec<bool>,
+    /// The robot whose readings these are (default: the Khepera).
+    pub robot: crate::robot_description::RobotDescription,
 }
 
 impl RefineInput {
@@ -274,6 +276,7 @@ impl RefineInput {
             sensors: sensors.to_vec(),
             fixes: vec![None; odom.len()],
             jump_known: vec![false; odom.len()],
+            robot: Default::default(),
         }
     }
 
@@ -428,7 +431,7 @@ impl<'s> PoseRefiner<'s> {
                 stages: Vec::new(),
             });
         }
-        let model = EvidenceModel::new(p.evidence);
+        let model = EvidenceModel::for_robot(&input.robot, p.evidence);
         let evidence: Vec<StopEvidence> = sensors.iter().map(|s| model.stop(s)).collect();
         let windows = split_windows(odom, &evidence, &p);
         report.windows = windows.len();

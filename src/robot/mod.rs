@@ -1,4 +1,4 @@
-//! The simulated Khepera I: body and sensor geometry, IR proximity model, wheels,
+//! The simulated robot (the Khepera I, or any described 8-sensor robot): body and sensor geometry, IR proximity model, wheels,
 //! exploration (Braitenberg, and the default frontier explorer with its visit memory)
 //! and the stop-and-sense simulation loop.
 
@@ -7,6 +7,7 @@ pub mod calibration_rig;
 pub mod frontier;
 pub mod ir_sensor;
 pub mod khepera;
+pub mod khepera_view;
 pub mod simulator;
 pub mod visit_memory;
 

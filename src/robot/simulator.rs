@@ -19,13 +19,17 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde_json::json;
 
-use crate::constants::{MM_PER_COUNT, N_SENSORS, ROBOT_RADIUS_MM, WHEELBASE_MM};
+use crate::constants::{N_SENSORS, ROBOT_RADIUS_MM};
 use crate::geometry::Pose;
 use crate::odometry::wheels::{arc_step, WheelParams};
-use crate::odometry::{umbmark, Calibration, Odometry, RecalibrationPolicy, UmbmarkConfig};
+use crate::odometry::{
+    umbmark, Calibration, Kinematics, Odometry, RecalibrationPolicy, UmbmarkConfig,
+};
 use crate::robot::braitenberg::{ExploreParams, Explorer};
 use crate::robot::frontier::{FrontierExplorer, FrontierParams};
+use crate::robot::khepera_view::KheperaView;
 use crate::robot::IrModel;
+use crate::robot_description::{RobotDescription, DEFAULT_ROBOT};
 use crate::runlog::{LogHeader, LogStop, RunLog};
 use crate::world::World;
 use crate::Result;
@@ -103,11 +107,22 @@ impl Driver {
         }
     }
 
-    fn step(&mut self, reading: &[u16; N_SENSORS], est: Pose, rng: &mut ChaCha8Rng) -> (i32, i32) {
-        match self {
+    /// Wheel counts for a reading; another robot's readings and counts go through its
+    /// Khepera view ([`KheperaView`]).
+    fn step(
+        &mut self,
+        reading: &[u16; N_SENSORS],
+        est: Pose,
+        view: Option<&KheperaView>,
+        rng: &mut ChaCha8Rng,
+    ) -> (i32, i32) {
+        let seen = view.map(|v| v.readings(reading));
+        let reading = seen.as_ref().unwrap_or(reading);
+        let counts = match self {
             Driver::Braitenberg(e) => e.step(reading, rng),
             Driver::Frontier(e) => e.step(reading, est, rng),
-        }
+        };
+        view.map_or(counts, |v| v.counts(counts))
     }
 
     fn bumped(&mut self, rng: &mut ChaCha8Rng) {
@@ -127,13 +142,21 @@ impl Driver {
 
 /// UMBmark in the simulator with the default experiment, seeded from the run's seed.
 pub fn umbmark_calibration(wheels: &WheelParams, seed: u64) -> Result<Calibration> {
+    umbmark_calibration_with(&Kinematics::KHEPERA, wheels, seed)
+}
+
+/// [`umbmark_calibration`] for a robot with drive geometry `kin`.
+pub fn umbmark_calibration_with(
+    kin: &Kinematics,
+    wheels: &WheelParams,
+    seed: u64,
+) -> Result<Calibration> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x554d_424d_4152_4b00);
-    let report = umbmark(
-        wheels,
-        &Calibration::nominal(),
-        &UmbmarkConfig::default(),
-        &mut rng,
-    )?;
+    let cfg = UmbmarkConfig {
+        kinematics: *kin,
+        ..UmbmarkConfig::default()
+    };
+    let report = umbmark(wheels, &Calibration::nominal(), &cfg, &mut rng)?;
     Ok(report.calibration)
 }
 
@@ -141,7 +164,12 @@ impl SimConfig {
     /// This configuration with its odometry corrected by UMBmark, run first in the
     /// simulator on the same wheels (what `gridfuse simulate` and `map` do by default).
     pub fn with_umbmark(self) -> Result<SimConfig> {
-        let calibration = umbmark_calibration(&self.wheels, self.seed)?;
+        self.with_umbmark_for(&RobotDescription::khepera())
+    }
+
+    /// [`SimConfig::with_umbmark`] for a described robot (its drive geometry).
+    pub fn with_umbmark_for(self, robot: &RobotDescription) -> Result<SimConfig> {
+        let calibration = umbmark_calibration_with(&robot.kinematics(), &self.wheels, self.seed)?;
         Ok(SimConfig {
             calibration,
             ..self
@@ -185,10 +213,13 @@ pub fn simulate_with_progress(
     cfg: &SimConfig,
     progress: &dyn crate::progress::Progress,
 ) -> (RunLog, SimSummary) {
+    let robot = ir.robot();
+    let kin = robot.kinematics();
+    let view = KheperaView::for_robot(robot);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut explorer = Driver::new(cfg);
     let mut truth = world.start;
-    let mut odo = Odometry::new(cfg.calibration, world.start);
+    let mut odo = Odometry::with_kinematics(cfg.calibration, world.start, kin);
     // Placement errors of the pose corrections draw from their own stream (the one
     // `replay_odometry` draws from).
     let mut place_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ PLACEMENT_STREAM);
@@ -215,9 +246,11 @@ pub fn simulate_with_progress(
         let mut correction = None;
         for _ in 0..cfg.steps_per_stop {
             let reading = ir.read_all(world, truth, &mut rng);
-            let (cl, cr) = explorer.step(&reading, odo.pose, &mut rng);
-            let (pose, dl, dr, bumped) = move_with_collisions(
+            let (cl, cr) = explorer.step(&reading, odo.pose, view.as_ref(), &mut rng);
+            let (pose, dl, dr, bumped) = move_with_collisions_for(
                 world,
+                robot.radius_mm,
+                &kin,
                 &cfg.wheels,
                 truth,
                 cl,
@@ -229,7 +262,7 @@ pub fn simulate_with_progress(
             summary.path.push(truth);
             summary.counts.push((dl, dr));
             odo.step(dl, dr);
-            raw = crate::odometry::odometry_step(raw, dl, dr, &Calibration::nominal());
+            raw = crate::odometry::odometry_step_with(raw, dl, dr, &Calibration::nominal(), &kin);
             recent.push_back(raw);
             if bumped {
                 bumps += 1;
@@ -278,14 +311,18 @@ pub fn simulate_with_progress(
     header.world_path = world.path.as_ref().map(|p| p.display().to_string());
     header.seed = Some(cfg.seed);
     header.robot = json!({
-        "radius_mm": ROBOT_RADIUS_MM,
-        "wheelbase_mm": WHEELBASE_MM,
-        "mm_per_count": MM_PER_COUNT,
+        "radius_mm": robot.radius_mm,
+        "wheelbase_mm": robot.wheelbase_mm,
+        "mm_per_count": robot.mm_per_count,
         "sensors": N_SENSORS,
         "ed": cfg.wheels.ed,
         "eb": cfg.wheels.eb,
         "slip": cfg.wheels.slip,
     });
+    // A Khepera log stays as it always was; any other robot is named.
+    if robot.name != DEFAULT_ROBOT {
+        header.robot["name"] = robot.name.clone().into();
+    }
     header.extra.insert("stops".into(), cfg.stops.into());
     header.extra.insert(
         "explorer".into(),
@@ -321,14 +358,41 @@ pub fn move_with_collisions<R: rand::Rng + ?Sized>(
     substeps: usize,
     rng: &mut R,
 ) -> (Pose, i32, i32, bool) {
-    let (s_l, s_r) = wheels.wheel_travel_mm(cl, cr, rng);
-    let b = wheels.wheelbase_mm();
+    move_with_collisions_for(
+        world,
+        ROBOT_RADIUS_MM,
+        &Kinematics::KHEPERA,
+        wheels,
+        from,
+        cl,
+        cr,
+        substeps,
+        rng,
+    )
+}
+
+/// [`move_with_collisions`] for a robot of body radius `radius_mm` and drive geometry
+/// `kin`.
+#[allow(clippy::too_many_arguments)]
+pub fn move_with_collisions_for<R: rand::Rng + ?Sized>(
+    world: &World,
+    radius_mm: f64,
+    kin: &Kinematics,
+    wheels: &WheelParams,
+    from: Pose,
+    cl: i32,
+    cr: i32,
+    substeps: usize,
+    rng: &mut R,
+) -> (Pose, i32, i32, bool) {
+    let (s_l, s_r) = wheels.wheel_travel_mm_with(kin, cl, cr, rng);
+    let b = wheels.wheelbase_mm_with(kin);
     let n = substeps.max(1);
     let mut last_free = 0usize;
     for k in 1..=n {
         let f = k as f64 / n as f64;
         let p = arc_step(from, s_l * f, s_r * f, b);
-        if !world.disc_fits(p.x, p.y, ROBOT_RADIUS_MM) {
+        if !world.disc_fits(p.x, p.y, radius_mm) {
             break;
         }
         last_free = k;
@@ -344,7 +408,7 @@ pub fn move_with_collisions<R: rand::Rng + ?Sized>(
     let scale_l = if cl != 0 { dl as f64 / cl as f64 } else { 0.0 };
     let scale_r = if cr != 0 { dr as f64 / cr as f64 } else { 0.0 };
     let p = arc_step(from, s_l * scale_l, s_r * scale_r, b);
-    if world.disc_fits(p.x, p.y, ROBOT_RADIUS_MM) {
+    if world.disc_fits(p.x, p.y, radius_mm) {
         (p, dl, dr, true)
     } else {
         (from, 0, 0, true)

@@ -15,6 +15,7 @@ use serde_json::{Map, Value};
 use crate::constants::{IR_MAX, N_SENSORS};
 use crate::geometry::Pose;
 use crate::limits::{MemoryBudget, MAX_ANGLE_DEG, MAX_COORD_MM, MAX_LOG_LINE_BYTES, MAX_STOPS};
+use crate::robot_description::{RobotDescription, DEFAULT_ROBOT};
 use crate::{Error, Result};
 
 /// The format string of the header.
@@ -90,6 +91,9 @@ pub struct PoseUnits {
     pub mm_per_unit: f64,
     /// Whether headings are in radians (`rad`) rather than degrees (`deg`).
     pub radians: bool,
+    /// The largest reading the log's robot gives (1023 for the Khepera; 65535 for a
+    /// robot that is not built in, whose range is checked when it is mapped).
+    pub reading_max: f64,
 }
 
 impl Default for PoseUnits {
@@ -97,6 +101,7 @@ impl Default for PoseUnits {
         PoseUnits {
             mm_per_unit: 1.0,
             radians: false,
+            reading_max: f64::from(IR_MAX),
         }
     }
 }
@@ -153,9 +158,20 @@ impl PoseUnits {
             }
             _ => {}
         }
+        let name = header
+            .robot_name()
+            .map_err(|m| Error::parse(path, line, "robot", m))?;
+        let reading_max = if name == DEFAULT_ROBOT {
+            f64::from(IR_MAX)
+        } else if RobotDescription::is_builtin(&name) {
+            f64::from(RobotDescription::builtin(&name)?.readings.max)
+        } else {
+            f64::from(u16::MAX)
+        };
         Ok(PoseUnits {
             mm_per_unit,
             radians,
+            reading_max,
         })
     }
 
@@ -177,6 +193,30 @@ impl PoseUnits {
             v[2]
         };
         [v[0] * self.mm_per_unit, v[1] * self.mm_per_unit, dt]
+    }
+}
+
+impl LogHeader {
+    /// The robot the log was recorded with: the header's `robot` as a string, or its
+    /// `name` when it is an object; absent (or an object without `name`): the Khepera.
+    pub fn robot_name(&self) -> std::result::Result<String, String> {
+        let name = match &self.robot {
+            Value::Null => return Ok(DEFAULT_ROBOT.into()),
+            Value::String(s) => s.as_str(),
+            Value::Object(o) => match o.get("name") {
+                None => return Ok(DEFAULT_ROBOT.into()),
+                Some(Value::String(s)) => s.as_str(),
+                Some(v) => return Err(format!("the robot's name must be a string, got {v}")),
+            },
+            v => {
+                return Err(format!(
+                    "expected the robot's name or an object with its \"name\", got {v}"
+                ))
+            }
+        };
+        let name = name.strip_prefix("builtin:").unwrap_or(name);
+        crate::robot_description::description::check_name(name)?;
+        Ok(name.to_string())
     }
 }
 
@@ -515,8 +555,14 @@ fn parse_stop(v: &Value, path: &Path, n: usize, units: &PoseUnits) -> Result<Log
             .as_f64()
             .filter(|r| r.is_finite())
             .ok_or_else(|| bad(field, format!("a reading must be a number, got {x}")))?;
-        if !(0.0..=IR_MAX as f64).contains(&r) {
-            return Err(bad(field, format!("reading {r} is outside 0..{IR_MAX}")));
+        if !(0.0..=units.reading_max).contains(&r) {
+            return Err(bad(
+                field,
+                format!(
+                    "reading {r} is outside 0..{} (the robot's range)",
+                    units.reading_max
+                ),
+            ));
         }
         Ok(r)
     };

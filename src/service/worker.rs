@@ -87,7 +87,7 @@ pub fn plan(
         selected,
         refined,
         ..
-    } = spec.plan(world.as_ref(), log, path, model.radius_mm(), None)?;
+    } = spec.plan(world.as_ref(), log, path, model, None)?;
     let cells = options.cols as u64 * options.rows as u64;
     if cells > max_cells {
         return Err(Error::Usage(format!(

@@ -109,7 +109,6 @@ pub(crate) struct CircleSpec {
 pub(crate) use crate::error::line_of;
 
 /// The field a TOML/serde error message talks about, if it names one.
-#[cfg(feature = "world-files")]
 pub(crate) fn field_of(message: &str, text: &str, span: Option<std::ops::Range<usize>>) -> String {
     for pat in ["unknown field `", "missing field `", "duplicate field `"] {
         if let Some(i) = message.find(pat) {

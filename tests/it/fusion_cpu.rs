@@ -14,6 +14,7 @@ fn random_network(seed: u64) -> Network {
         b1: std::array::from_fn(|_| g()),
         w2: std::array::from_fn(|_| g()),
         b2: g(),
+        reading_max: 1023.0,
     }
 }
 
@@ -24,6 +25,7 @@ fn constant_network(p: f32) -> Network {
         b1: [0.0; 10],
         w2: [0.0; 10],
         b2: (p / (1.0 - p)).ln(),
+        reading_max: 1023.0,
     }
 }
 

@@ -16,6 +16,7 @@ fn zero_net() -> Network {
         b1: [0.0; ISM_HIDDEN],
         w2: [0.0; ISM_HIDDEN],
         b2: 0.0,
+        reading_max: 1023.0,
     }
 }
 
@@ -37,7 +38,7 @@ fn forward_matches_a_hand_computed_case() {
     n.b2 = -1.0;
     let mut s = [0.0f32; 8];
     s[0] = 511.5;
-    let f = features::features(&s, 0.0, -85.0, 85.0);
+    let f = features::features(&s, 1023.0, 0.0, -85.0, 85.0);
     let want_f = [0.5, 0., 0., 0., 0., 0., 0., 0., 0.5, 0.0, 1.0, 0.25];
     for k in 0..ISM_INPUTS {
         assert!((f[k] - want_f[k]).abs() < 1e-6, "f{k} = {}", f[k]);

@@ -59,6 +59,7 @@ pub fn random_network(rng: &mut ChaCha8Rng) -> Network {
         b1: [0.0; ISM_HIDDEN],
         w2: [0.0; ISM_HIDDEN],
         b2: n.sample(rng),
+        reading_max: 1023.0,
     };
     for j in 0..ISM_HIDDEN {
         for k in 0..ISM_INPUTS {
