@@ -38,7 +38,6 @@ use crate::pipeline::refinement::{needs_refinement, refine_log, Refinement};
 use crate::pipeline::{Backend, MapPlan, PoseSource};
 use crate::refine::{CpuScorer, RefineParams};
 use crate::robot::simulator::simulate;
-use crate::robot::IrModel;
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
@@ -335,7 +334,8 @@ impl BatchRunner {
             JobSource::Simulate(run) => {
                 let w = World::load_or_builtin(run.world.as_deref()).map_err(|e| e.to_string())?;
                 let cfg = run.config().map_err(|e| e.to_string())?;
-                let (l, _) = simulate(&w, &IrModel::default(), &cfg);
+                let ir = run.ir_model().map_err(|e| e.to_string())?;
+                let (l, _) = simulate(&w, &ir, &cfg);
                 (l, None, None, Some(w))
             }
         };

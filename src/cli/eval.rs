@@ -10,6 +10,7 @@ use crate::eval::report::{aggregate, poses_table, summary_table, world_table, Fl
 use crate::eval::suite::{run_suite, SuiteConfig, SuiteModel, SuiteWorld};
 use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::fusion::FusionRule;
+use crate::robot_description::RobotDescription;
 use crate::ism::analytic::AnalyticIsm;
 use crate::ism::{Model, SensorModel};
 use crate::output::AtomicDir;
@@ -57,6 +58,11 @@ pub struct Args {
     /// analytic baseline is always evaluated beside them.
     #[arg(long = "model", value_name = "FILE")]
     pub models: Vec<PathBuf>,
+    /// The simulated robot: builtin:khepera (the default), builtin:epuck, or a robot
+    /// description file; without --model its built-in model maps (builtin:default for
+    /// the Khepera, builtin:epuck for the e-puck).
+    #[arg(long, value_name = "ROBOT", default_value = "builtin:khepera")]
+    pub robot: String,
     /// Leave out the analytic baseline.
     #[arg(long)]
     pub no_analytic: bool,
@@ -117,12 +123,13 @@ fn suite_worlds(a: &Args) -> Result<Vec<SuiteWorld>> {
         .collect()
 }
 
-fn suite_models(a: &Args) -> Result<Vec<SuiteModel>> {
+fn suite_models(a: &Args, robot: &RobotDescription) -> Result<Vec<SuiteModel>> {
     let mut models = Vec::new();
     if a.models.is_empty() {
+        let name = crate::pipeline::map_spec::builtin_model_for(&robot.name)?;
         models.push(SuiteModel {
             name: "network".into(),
-            model: SensorModel::Learned(Model::default_model()),
+            model: SensorModel::Learned(Model::builtin(name)?),
         });
     }
     for p in &a.models {
@@ -143,8 +150,11 @@ fn suite_models(a: &Args) -> Result<Vec<SuiteModel>> {
     if !a.no_analytic {
         models.push(SuiteModel {
             name: "analytic".into(),
-            model: SensorModel::Analytic(AnalyticIsm::default_model()),
+            model: SensorModel::Analytic(AnalyticIsm::for_robot(robot)),
         });
+    }
+    for m in &models {
+        crate::pipeline::map_spec::check_model_robot(&m.model, &robot.name, &m.name)?;
     }
     Ok(models)
 }
@@ -181,7 +191,8 @@ pub fn run(a: Args) -> Result<()> {
         )));
     }
     let worlds = suite_worlds(&a)?;
-    let models = suite_models(&a)?;
+    let robot = RobotDescription::resolve(&a.robot)?;
+    let models = suite_models(&a, &robot)?;
     let cfg = SuiteConfig {
         seed: a.seed,
         stops: a.stops,
@@ -194,6 +205,7 @@ pub fn run(a: Args) -> Result<()> {
             RepeatPolicy::default()
         },
         rules,
+        robot: robot.clone(),
         ..SuiteConfig::default()
     };
     let mut backend = Backend::open(a.backend, false)?;
@@ -227,11 +239,12 @@ pub fn run(a: Args) -> Result<()> {
     let floor = Floor::default();
     let first = &models[0].name;
     let md = format!(
-        "Suite: {} worlds ({}), seed {}, {} stops, {} mm cells, periodic pose correction {}, {} poses, backend {}\n\n\
+        "Suite: {} worlds ({}){}, seed {}, {} stops, {} mm cells, periodic pose correction {}, {} poses, backend {}\n\n\
          Default mapping ({first}, bayes) per world:\n\n{}\n\
          Means over worlds, every model and rule (floor: accuracy ≥ all-free + {:.2} on every world, mean IoU ≥ {:.2}, no world below {:.2}, qualifying obstacles' recall ≥ {:.1}):\n\n{}",
         worlds.len(),
         if a.world_files.is_empty() { a.kind.to_string() } else { "files".into() },
+        if robot.name == crate::robot_description::DEFAULT_ROBOT { String::new() } else { format!(", robot {}", robot.name) },
         a.seed,
         a.stops,
         a.cell_mm,

@@ -88,6 +88,16 @@ pub fn run(a: Args) -> Result<()> {
             world = Some(w);
         }
     }
+    // The model for the log's robot (the early load checked the file).
+    let robot = log
+        .header
+        .robot_name()
+        .map_err(|m| crate::Error::parse(&a.log, 1, "robot", m))?;
+    let model = if robot == crate::robot_description::DEFAULT_ROBOT {
+        model
+    } else {
+        spec.load_model_for(&robot)?
+    };
     let options = spec.options_for_log(world.as_ref(), &log, &a.log, model.radius_mm())?;
     spec.check_memory(&options, world.is_some(), bytes.len() as u64)?;
     let mut backend = Backend::open_for(

@@ -33,6 +33,13 @@ pub struct Args {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// The robot: builtin:khepera (the default), builtin:epuck, or a description file.
+    #[arg(long, value_name = "ROBOT", default_value = "builtin:khepera")]
+    pub robot: String,
+    /// Print every reading as `distance_mm,sensor,reading` (the table `calibrate-ir`
+    /// reads) instead of the statistics.
+    #[arg(long)]
+    pub raw: bool,
 }
 
 pub fn run(a: Args) -> Result<()> {
@@ -67,8 +74,22 @@ pub fn run(a: Args) -> Result<()> {
     })?;
     let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize + 1;
     let distances: Vec<f64> = (0..n).map(|k| a.from + k as f64 * a.step).collect();
+    let ir = IrModel::for_robot(&crate::robot_description::RobotDescription::resolve(&a.robot)?);
+    if a.raw {
+        println!("distance_mm,sensor,reading");
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(a.seed);
+        for &d in &distances {
+            let (world, pose) =
+                crate::robot::calibration_rig::wall_rig_for(ir.robot(), a.sensor, d, refl, 0.0);
+            let m = ir.expected(&world, pose, a.sensor);
+            for _ in 0..a.samples {
+                println!("{d},{},{}", a.sensor, ir.sample(m, &mut rng));
+            }
+        }
+        return Ok(());
+    }
     let rows = ir_table(
-        &IrModel::default(),
+        &ir,
         a.sensor,
         refl,
         &distances,

@@ -14,7 +14,6 @@ use crate::pipeline::refinement::needs_refinement;
 use crate::pipeline::MapPlan;
 use crate::pipeline::{Backend, MapJob};
 use crate::robot::simulator::simulate_with_progress;
-use crate::robot::IrModel;
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::Result;
@@ -201,7 +200,7 @@ pub fn run(a: Args) -> Result<()> {
     )?;
     let cfg = a.run.config()?;
     let bar = progress_bar(cfg.stops as u64, a.map.quiet.quiet, "simulating stops");
-    let (log, summary) = simulate_with_progress(&world, &IrModel::default(), &cfg, &bar);
+    let (log, summary) = simulate_with_progress(&world, &a.run.ir_model()?, &cfg, &bar);
     bar.finish_and_clear();
     println!("{}", summary_line(&world, &log, &summary));
     map_log(&log, None, Some(&world), &a.map, &mut backend, &a.out)

@@ -15,6 +15,7 @@ pub mod local_maps;
 pub mod map;
 pub mod map_args;
 pub mod refine;
+pub mod robot;
 #[cfg(feature = "serve")]
 pub mod serve;
 pub mod simulate;
@@ -52,6 +53,11 @@ pub enum Command {
     WorldGen(world_gen::Args),
     /// The simulator's Table I: one sensor facing a flat wall at each distance (CSV).
     IrTable(ir_table::Args),
+    /// Print a robot description (builtin:khepera, builtin:epuck or a file) as TOML.
+    RobotShow(robot::ShowArgs),
+    /// Fit a robot description's response curves and noise from a calibration table
+    /// (distance_mm, sensor, reading), as the paper's Table I was measured.
+    CalibrateIr(robot::CalibrateArgs),
     /// Maps side by side with a table of their metrics (PNG figure + Markdown on stdout).
     Compare(compare::Args),
     /// UMBmark on simulated wheels: estimate E_d, E_b; E_max,syst before/after.
@@ -130,6 +136,8 @@ pub fn main() -> i32 {
         Command::WorldPng(a) => world_png::run(a),
         Command::WorldGen(a) => world_gen::run(a),
         Command::IrTable(a) => ir_table::run(a),
+        Command::RobotShow(a) => robot::show(a),
+        Command::CalibrateIr(a) => robot::calibrate(a),
         Command::Compare(a) => compare::run(a),
         Command::Umbmark(a) => umbmark::run(a),
         Command::Train(a) => train::run(a),

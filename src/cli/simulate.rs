@@ -9,9 +9,8 @@ use crate::limits::MemoryArg;
 use crate::odometry::{Calibration, RecalibrationPolicy};
 use crate::output::{check_file_target, check_not_input};
 use crate::robot::simulator::{
-    replay_odometry, simulate_with_progress, umbmark_calibration, SimConfig, SimSummary,
+    simulate_with_progress, SimConfig, SimSummary,
 };
-use crate::robot::IrModel;
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
@@ -57,9 +56,14 @@ pub fn summary_line(world: &World, log: &RunLog, s: &SimSummary) -> String {
 /// counts replayed, [`replay_odometry`]): nominal, UMBmark-corrected, and corrected plus
 /// periodic correction. The corrected variants use the run's own calibration (from
 /// `--calibration` or UMBmark), or UMBmark when the run is nominal.
-pub fn odometry_comparison(world: &World, summary: &SimSummary, cfg: &SimConfig) -> Result<String> {
+pub fn odometry_comparison(
+    world: &World,
+    summary: &SimSummary,
+    cfg: &SimConfig,
+    kin: &crate::odometry::Kinematics,
+) -> Result<String> {
     let umb = if cfg.calibration == Calibration::nominal() {
-        umbmark_calibration(&cfg.wheels, cfg.seed)?
+        crate::robot::simulator::umbmark_calibration_with(kin, &cfg.wheels, cfg.seed)?
     } else {
         cfg.calibration
     };
@@ -73,7 +77,14 @@ pub fn odometry_comparison(world: &World, summary: &SimSummary, cfg: &SimConfig)
     ];
     let mut out = String::from("mean pose error on this path:");
     for (name, calibration, recalibration) in variants {
-        let (mm, deg) = replay_odometry(world.start, summary, calibration, recalibration, cfg.seed);
+        let (mm, deg) = crate::robot::simulator::replay_odometry_with(
+            kin,
+            world.start,
+            summary,
+            calibration,
+            recalibration,
+            cfg.seed,
+        );
         out.push_str(&format!(" {name} {mm:.1} mm / {deg:.2} deg;"));
     }
     out.pop();
@@ -107,12 +118,12 @@ pub fn run(a: Args) -> Result<()> {
         check_file_target(&a.out)?;
     }
     let cfg = a.run.config()?;
-    let ir = IrModel::default();
+    let ir = a.run.ir_model()?;
     let bar = crate::cli::common::progress_bar(cfg.stops as u64, a.quiet.quiet, "simulating stops");
     let (log, summary) = simulate_with_progress(&world, &ir, &cfg, &bar);
     bar.finish_and_clear();
     // Everything that can fail comes before the log is written.
-    let comparison = odometry_comparison(&world, &summary, &cfg)?;
+    let comparison = odometry_comparison(&world, &summary, &cfg, &ir.robot().kinematics())?;
     let text = format!("{}\n{comparison}", summary_line(&world, &log, &summary));
     if to_stdout {
         let mut out = std::io::stdout().lock();

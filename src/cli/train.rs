@@ -7,7 +7,8 @@ use std::time::Instant;
 use clap::Args as ClapArgs;
 use indicatif::ProgressBar;
 
-use crate::constants::{ISM_RADIUS_MM, TARGET_MSE, TRAINING_HEADINGS};
+use crate::constants::{TARGET_MSE, TRAINING_HEADINGS};
+use crate::robot_description::{RobotDescription, DEFAULT_ROBOT};
 use crate::eval::generated_training::{train_in_generated_worlds, GeneratedTraining};
 use crate::eval::world_gen::WorldKind;
 use crate::ism::trainer::{
@@ -73,6 +74,11 @@ pub struct Args {
     /// Base seed of the calibration worlds.
     #[arg(long, default_value_t = 2_000_000)]
     pub calibrate_seed: u64,
+    /// The robot to train for: builtin:khepera (the default), builtin:epuck, or a
+    /// robot description file (docs/robots.md). Its reading range scales the sensor
+    /// features and its local-map radius is the model's.
+    #[arg(long, value_name = "ROBOT", default_value = "builtin:khepera")]
+    pub robot: String,
     /// Training targets: every sampled point (truth), only the visible ones (visible),
     /// or the truth where the sensors can tell and the prior elsewhere (sensed).
     #[arg(long, default_value = "truth")]
@@ -177,13 +183,20 @@ pub fn run(a: Args) -> Result<()> {
 
     let progress =
         crate::cli::common::progress_bar(cfg.max_samples, a.quiet.quiet, "training (samples)");
+    let robot = RobotDescription::resolve(&a.robot)?;
     let set_cfg = SetConfig {
         seed: a.seed,
         mode: a.targets,
         headings: a.headings,
         points_per_pattern: a.points_per_pattern,
-        radius_mm: ISM_RADIUS_MM,
+        radius_mm: robot.local_map_radius_mm,
     };
+    if robot.name != DEFAULT_ROBOT && a.logs.is_empty() && a.gen_worlds == 0 {
+        return Err(Error::Usage(format!(
+            "--robot {}: the paper's one-world setup (78 positions) is the Khepera's; train in generated worlds (--gen-worlds N) or on recorded runs (--logs)",
+            a.robot
+        )));
+    }
     let start = Instant::now();
     if a.gen_worlds == 0 && a.calibrate.is_some() {
         return Err(Error::Usage(
@@ -196,9 +209,9 @@ pub fn run(a: Args) -> Result<()> {
         ));
     }
     let (model, outcome) = if !a.logs.is_empty() {
-        train_recorded(&a, set_cfg, &cfg, &progress)?
+        train_recorded(&a, &robot, set_cfg, &cfg, &progress)?
     } else if a.gen_worlds > 0 {
-        train_generated(&a, set_cfg, &cfg, &progress)?
+        train_generated(&a, &robot, set_cfg, &cfg, &progress)?
     } else {
         train_paper(&a, set_cfg, &cfg, &progress)?
     };
@@ -215,6 +228,7 @@ pub fn run(a: Args) -> Result<()> {
 
 fn train_generated(
     a: &Args,
+    robot: &RobotDescription,
     set_cfg: SetConfig,
     cfg: &TrainConfig,
     progress: &ProgressBar,
@@ -238,6 +252,7 @@ fn train_generated(
         },
         calibrate: a.calibrate.unwrap_or(8),
         calibrate_seed: a.calibrate_seed,
+        robot: robot.clone(),
     };
     train_in_generated_worlds(&g, set_cfg, cfg, progress)
 }
@@ -247,6 +262,7 @@ const MAX_RECORDED_STOPS: u64 = 1_000_000;
 
 fn train_recorded(
     a: &Args,
+    robot: &RobotDescription,
     set_cfg: SetConfig,
     cfg: &TrainConfig,
     progress: &ProgressBar,
@@ -257,6 +273,26 @@ fn train_recorded(
     let mut without_truth = 0usize;
     for p in &a.logs {
         let log = crate::runlog::RunLog::load(p)?;
+        let name = log
+            .header
+            .robot_name()
+            .map_err(|m| Error::parse(p, 1, "robot", m))?;
+        if name != robot.name {
+            return Err(Error::invalid(
+                p,
+                format!(
+                    "the log's robot is {name:?}, but the training is for {:?} (--robot)",
+                    robot.name
+                ),
+            ));
+        }
+        let max = robot.reading_max();
+        if let Some(s) = log.stops.iter().find(|s| s.sensors.iter().any(|&v| v > max)) {
+            return Err(Error::invalid(
+                p,
+                format!("stop {}: a reading is beyond the robot's largest reading {max}", s.stop),
+            ));
+        }
         for s in &log.stops {
             match s.true_pose {
                 Some(pose) => stops.push((pose, s.sensors)),
@@ -276,7 +312,7 @@ fn train_recorded(
             stops.len()
         );
     }
-    let set = training_set::TrainingSet::build_recorded(&world, &stops, set_cfg);
+    let set = training_set::TrainingSet::build_recorded_for(robot, &world, &stops, set_cfg);
     let record = serde_json::json!({
         "logs": a.logs.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "world": world_path.display().to_string(),

@@ -6,7 +6,7 @@
 use crate::eval::calibration::{calibrate_reference, CalibrationConfig};
 use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::ism::trainer::{train_set_model, TrainConfig, TrainOutcome};
-use crate::ism::training_set::{poses_in_worlds, PoseSampling, SetConfig, TrainingSet};
+use crate::ism::training_set::{poses_in_worlds_for, PoseSampling, SetConfig, TrainingSet};
 use crate::ism::Model;
 use crate::progress::Progress;
 use crate::{Error, Result};
@@ -26,6 +26,8 @@ pub struct GeneratedTraining {
     pub calibrate: usize,
     /// Base seed of the calibration worlds.
     pub calibrate_seed: u64,
+    /// The robot trained for (default: the Khepera).
+    pub robot: crate::robot_description::RobotDescription,
 }
 
 impl Default for GeneratedTraining {
@@ -46,6 +48,7 @@ impl Default for GeneratedTraining {
             },
             calibrate: 8,
             calibrate_seed: 2_000_000,
+            robot: Default::default(),
         }
     }
 }
@@ -71,8 +74,9 @@ pub fn train_in_generated_worlds(
             .map(|w| w.world)
         })
         .collect::<Result<Vec<_>>>()?;
-    let poses = poses_in_worlds(&worlds, &g.sampling)?;
-    let set = TrainingSet::build_at(&worlds, &poses, set_cfg);
+    let ir = crate::robot::IrModel::for_robot(&g.robot);
+    let poses = poses_in_worlds_for(&ir, &worlds, &g.sampling)?;
+    let set = TrainingSet::build_at_for(&ir, &worlds, &poses, set_cfg);
     let s = &g.sampling;
     let record = serde_json::json!({
         "worlds": format!(

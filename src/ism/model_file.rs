@@ -36,10 +36,15 @@ const DEFAULT_MODEL_JSON: &str = include_str!("../../fixtures/ism_12_10_1.json")
 /// 72 headings; `builtin:paper`), for the paper's figures.
 pub const PAPER_MODEL_PATH: &str = "fixtures/ism_paper.json";
 const PAPER_MODEL_JSON: &str = include_str!("../../fixtures/ism_paper.json");
+/// Where the e-puck's model lives (trained as the default model is, in generated
+/// worlds, for `builtin:epuck`; `builtin:epuck` names the model too).
+pub const EPUCK_MODEL_PATH: &str = "fixtures/ism_epuck.json";
+const EPUCK_MODEL_JSON: &str = include_str!("../../fixtures/ism_epuck.json");
 /// The built-in models by name, for `--model builtin:NAME`.
-pub const BUILTIN_MODELS: [(&str, &str, &str); 2] = [
+pub const BUILTIN_MODELS: [(&str, &str, &str); 3] = [
     ("default", DEFAULT_MODEL_PATH, DEFAULT_MODEL_JSON),
     ("paper", PAPER_MODEL_PATH, PAPER_MODEL_JSON),
+    ("epuck", EPUCK_MODEL_PATH, EPUCK_MODEL_JSON),
 ];
 
 /// A trained inverse sensor model: the network, the radius its features are scaled by,

@@ -8,7 +8,9 @@ use serde_json::{Map, Value};
 
 use crate::odometry::wheels::WheelParams;
 use crate::odometry::{Calibration, RecalibrationPolicy};
-use crate::robot::simulator::{umbmark_calibration, ExplorerKind, SimConfig};
+use crate::robot::simulator::{umbmark_calibration_with, ExplorerKind, SimConfig};
+use crate::robot::IrModel;
+use crate::robot_description::RobotDescription;
 use crate::{Error, Result};
 
 /// `--explorer`: which explorer drives the robot.
@@ -65,10 +67,14 @@ pub struct RunSpec {
     /// or braitenberg (the plain wanderer).
     #[cfg_attr(feature = "cli", arg(long, value_enum, default_value_t = ExplorerChoice::Frontier))]
     pub explorer: ExplorerChoice,
+    /// The simulated robot: builtin:khepera (the default), builtin:epuck, or a robot
+    /// description file (docs/robots.md).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "ROBOT"))]
+    pub robot: Option<String>,
 }
 
 /// The keys of a simulation job, as a manifest writes them (the flags with `_`).
-pub const RUN_KEYS: [&str; 12] = [
+pub const RUN_KEYS: [&str; 13] = [
     "world",
     "stops",
     "seed",
@@ -81,6 +87,7 @@ pub const RUN_KEYS: [&str; 12] = [
     "nominal_odometry",
     "recalibrate_mm",
     "explorer",
+    "robot",
 ];
 
 impl Default for RunSpec {
@@ -98,6 +105,7 @@ impl Default for RunSpec {
             nominal_odometry: false,
             recalibrate_mm: crate::odometry::DEFAULT_RECALIBRATE_MM,
             explorer: ExplorerChoice::Frontier,
+            robot: None,
         }
     }
 }
@@ -158,6 +166,14 @@ impl RunSpec {
                 "umbmark" => r.umbmark = flag()?,
                 "nominal_odometry" => r.nominal_odometry = flag()?,
                 "explorer" => r.explorer = text()?.parse().map_err(bad)?,
+                "robot" => {
+                    let t = text()?;
+                    r.robot = Some(if t.starts_with("builtin:") {
+                        t
+                    } else {
+                        path(&t).display().to_string()
+                    })
+                }
                 _ => {
                     let mut known: Vec<&str> = skip.to_vec();
                     known.extend(RUN_KEYS);
@@ -201,7 +217,21 @@ impl RunSpec {
         if self.nominal_odometry {
             return Ok(Calibration::nominal());
         }
-        umbmark_calibration(wheels, self.seed)
+        let robot = self.robot()?;
+        umbmark_calibration_with(&robot.kinematics(), wheels, self.seed)
+    }
+
+    /// The robot description (`robot`; default: the Khepera).
+    pub fn robot(&self) -> Result<RobotDescription> {
+        match &self.robot {
+            None => Ok(RobotDescription::khepera()),
+            Some(r) => RobotDescription::resolve(r),
+        }
+    }
+
+    /// The simulator's IR model of the robot.
+    pub fn ir_model(&self) -> Result<IrModel> {
+        Ok(IrModel::for_robot(&self.robot()?))
     }
 
     /// Checks the values without running anything (what [`RunSpec::config`] checks

@@ -4,7 +4,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::geometry::Pose;
-use crate::robot::khepera::sensor_mount;
+use crate::robot_description::RobotDescription;
 use crate::robot::IrModel;
 use crate::world::{Shape, ShapeKind, World};
 
@@ -12,7 +12,18 @@ use crate::world::{Shape, ShapeKind, World};
 /// `distance_mm` from it, facing it at 90° (plus `turn_rad` of wall rotation about
 /// the axis point, and `offset_mm` of the wall moved along itself).
 pub fn wall_rig(i: usize, distance_mm: f64, reflectivity: f64, turn_rad: f64) -> (World, Pose) {
-    let (pos, dir) = sensor_mount(i);
+    wall_rig_for(&RobotDescription::khepera(), i, distance_mm, reflectivity, turn_rad)
+}
+
+/// [`wall_rig`] for sensor `i` of a described robot.
+pub fn wall_rig_for(
+    robot: &RobotDescription,
+    i: usize,
+    distance_mm: f64,
+    reflectivity: f64,
+    turn_rad: f64,
+) -> (World, Pose) {
+    let (pos, dir) = robot.mount(i);
     // Robot at the origin of a large world's centre, heading +x; the sensor ray in world frame.
     let heading = 0.0;
     let c = [1000.0, 1000.0];
@@ -70,7 +81,7 @@ pub fn ir_table(
     distances
         .iter()
         .map(|&d| {
-            let (world, pose) = wall_rig(i, d, reflectivity, 0.0);
+            let (world, pose) = wall_rig_for(model.robot(), i, d, reflectivity, 0.0);
             let m = model.expected(&world, pose, i);
             let v: Vec<u16> = (0..samples).map(|_| model.sample(m, &mut rng)).collect();
             stats(d, &v)

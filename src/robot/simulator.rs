@@ -431,7 +431,19 @@ pub fn replay_odometry(
     recalibration: Option<RecalibrationPolicy>,
     seed: u64,
 ) -> (f64, f64) {
-    let mut odo = Odometry::new(calibration, start);
+    replay_odometry_with(&Kinematics::KHEPERA, start, summary, calibration, recalibration, seed)
+}
+
+/// [`replay_odometry`] for a robot with drive geometry `kin`.
+pub fn replay_odometry_with(
+    kin: &Kinematics,
+    start: Pose,
+    summary: &SimSummary,
+    calibration: Calibration,
+    recalibration: Option<RecalibrationPolicy>,
+    seed: u64,
+) -> (f64, f64) {
+    let mut odo = Odometry::with_kinematics(calibration, start, *kin);
     let mut place_rng = ChaCha8Rng::seed_from_u64(seed ^ PLACEMENT_STREAM);
     let per_stop = summary.steps_per_stop.max(1);
     let (mut err_mm, mut err_deg, mut n) = (0.0, 0.0, 0usize);

@@ -4,6 +4,7 @@
 //! crate; any other robot is a `robot.toml`.
 
 pub mod description;
+pub mod ir_calibration;
 pub mod noise;
 
 pub use description::{RobotDescription, SensorSpec, BUILTIN_ROBOTS, DEFAULT_ROBOT, ROBOT_FORMAT};

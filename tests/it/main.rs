@@ -48,6 +48,7 @@ mod output_png;
 mod output_ros_map;
 mod real_robot;
 mod refine;
+mod robots;
 mod robustness;
 mod run_log;
 mod service_api;
