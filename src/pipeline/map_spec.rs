@@ -1257,8 +1257,12 @@ pub fn builtin_model_for(robot: &str) -> Result<&'static str> {
 pub fn check_model_robot(model: &SensorModel, robot: &str, source: &str) -> Result<()> {
     let trained_for = &model.robot().name;
     if trained_for != robot {
+        let hint = match builtin_model_for(robot) {
+            Ok(n) if robot != DEFAULT_ROBOT => format!(" (builtin:{n})"),
+            _ => String::new(),
+        };
         return Err(Error::Usage(format!(
-            "the log's robot is {robot:?} but the model {source} was trained for {trained_for:?}: map it with a model for {robot:?}"
+            "the log's robot is {robot:?} but the model {source} was trained for {trained_for:?}: map it with a model for {robot:?}{hint}"
         )));
     }
     Ok(())

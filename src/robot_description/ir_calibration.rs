@@ -159,30 +159,7 @@ pub fn fit(base: &RobotDescription, rows: &[CalibrationReading], path: &Path) ->
 #[cfg(test)]
 mod tests {
     use super::*;
-    use rand::SeedableRng;
-
-    #[test]
-    fn fitting_the_simulators_own_readings_gives_its_curves_back() {
-        let base = RobotDescription::builtin("epuck").unwrap();
-        let ir = crate::robot::IrModel::for_robot(&base);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let mut rows = Vec::new();
-        for &d in &[10.0, 20.0, 30.0, 40.0, 50.0, 60.0] {
-            for i in 0..N_SENSORS {
-                let m = base.response_curve(i, d);
-                for _ in 0..100 {
-                    rows.push(CalibrationReading { distance_mm: d, sensor: i, reading: f64::from(ir.sample(m, &mut rng)) });
-                }
-            }
-        }
-        let fitted = fit(&base, &rows, Path::new("t.csv")).unwrap();
-        for i in 0..N_SENSORS {
-            for &d in &[10.0, 30.0, 50.0] {
-                let (want, got) = (base.response_curve(i, d), fitted.response_curve(i, d));
-                assert!((want - got).abs() < 0.02 * want + 2.0, "sensor {i} at {d}: {got} vs {want}");
-            }
-        }
-    }
+    // The fit on the simulator's own table: tests/it/robots.rs (calibrate-ir).
 
     #[test]
     fn table_errors_name_line_and_column() {
