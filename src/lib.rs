@@ -81,6 +81,8 @@ pub mod progress;
 pub mod refine;
 pub mod robot;
 pub mod robot_description;
+#[cfg(feature = "rosbag")]
+pub mod rosbag;
 pub mod runlog;
 #[cfg(feature = "serve")]
 pub mod service;

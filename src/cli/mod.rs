@@ -9,6 +9,7 @@ pub mod common;
 pub mod compare;
 pub mod eval;
 pub mod fuse;
+pub mod import_bag;
 pub mod ir_table;
 pub mod ism_eval;
 pub mod local_maps;
@@ -53,6 +54,9 @@ pub enum Command {
     WorldGen(world_gen::Args),
     /// The simulator's Table I: one sensor facing a flat wall at each distance (CSV).
     IrTable(ir_table::Args),
+    /// Import a rosbag2 recording (MCAP or SQLite: Range topics and odometry or tf) as
+    /// a run log, stops chosen from the continuous data (docs/ros.md).
+    ImportBag(import_bag::Args),
     /// Print a robot description (builtin:khepera, builtin:epuck or a file) as TOML.
     RobotShow(robot::ShowArgs),
     /// Fit a robot description's response curves and noise from a calibration table
@@ -136,6 +140,7 @@ pub fn main() -> i32 {
         Command::WorldPng(a) => world_png::run(a),
         Command::WorldGen(a) => world_gen::run(a),
         Command::IrTable(a) => ir_table::run(a),
+        Command::ImportBag(a) => import_bag::run(a),
         Command::RobotShow(a) => robot::show(a),
         Command::CalibrateIr(a) => robot::calibrate(a),
         Command::Compare(a) => compare::run(a),

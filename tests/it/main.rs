@@ -49,6 +49,7 @@ mod output_ros_map;
 mod real_robot;
 mod refine;
 mod robots;
+mod ros_bags;
 mod robustness;
 mod run_log;
 mod service_api;
