@@ -10,11 +10,11 @@ use crate::eval::report::{aggregate, poses_table, summary_table, world_table, Fl
 use crate::eval::suite::{run_suite, SuiteConfig, SuiteModel, SuiteWorld};
 use crate::eval::world_gen::{generate, GenConfig, WorldKind};
 use crate::fusion::FusionRule;
-use crate::robot_description::RobotDescription;
 use crate::ism::analytic::AnalyticIsm;
 use crate::ism::{Model, SensorModel};
 use crate::output::AtomicDir;
 use crate::pipeline::{Backend, BackendChoice, PoseSource, RepeatPolicy};
+use crate::robot_description::RobotDescription;
 use crate::world::World;
 use crate::{Error, Result};
 

@@ -18,7 +18,11 @@ pub struct Args {
     #[arg(long, value_name = "ROBOT", default_value = "builtin:epuck")]
     pub robot: String,
     /// The 8 sensor_msgs/Range topics, comma-separated, in the description's sensor order.
-    #[arg(long, value_delimiter = ',', default_value = "/ps0,/ps1,/ps2,/ps3,/ps4,/ps5,/ps6,/ps7")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "/ps0,/ps1,/ps2,/ps3,/ps4,/ps5,/ps6,/ps7"
+    )]
     pub range_topics: Vec<String>,
     /// The nav_msgs/Odometry topic of the poses.
     #[arg(long, default_value = "/odom")]
@@ -66,31 +70,50 @@ pub fn run(a: Args) -> Result<()> {
         if v.is_finite() && v > 0.0 && v <= 1e9 {
             Ok(())
         } else {
-            Err(Error::Usage(format!("{name} must be a positive number, got {v}")))
+            Err(Error::Usage(format!(
+                "{name} must be a positive number, got {v}"
+            )))
         }
     };
     let stops = if a.stop == "travel" {
         positive("--every-mm", a.every_mm)?;
         positive("--every-deg", a.every_deg)?;
         positive("--window-ms", a.window_ms)?;
-        StopRule::Travel { every_mm: a.every_mm, every_deg: a.every_deg, window_ms: a.window_ms }
+        StopRule::Travel {
+            every_mm: a.every_mm,
+            every_deg: a.every_deg,
+            window_ms: a.window_ms,
+        }
     } else {
         positive("--still-ms", a.still_ms)?;
         let [mm, deg] = <[f64; 2]>::try_from(a.still_tolerance.as_slice())
             .map_err(|_| Error::Usage("--still-tolerance takes MM,DEG".into()))?;
         positive("--still-tolerance", mm)?;
         positive("--still-tolerance", deg)?;
-        StopRule::Stationary { min_ms: a.still_ms, still_mm: mm, still_deg: deg }
+        StopRule::Stationary {
+            min_ms: a.still_ms,
+            still_mm: mm,
+            still_deg: deg,
+        }
     };
     positive("--max-clock-jump-s", a.max_clock_jump_s)?;
     let poses = if a.poses_from_tf {
         let [parent, child] = <[String; 2]>::try_from(a.tf_frames.clone())
             .map_err(|_| Error::Usage("--tf-frames takes PARENT,CHILD".into()))?;
-        PoseTopic::Tf { topic: a.tf_topic.clone(), parent, child }
+        PoseTopic::Tf {
+            topic: a.tf_topic.clone(),
+            parent,
+            child,
+        }
     } else {
         PoseTopic::Odometry(a.odom_topic.clone())
     };
-    let cfg = ImportConfig { range_topics: a.range_topics.clone(), poses, stops, max_clock_jump_s: a.max_clock_jump_s };
+    let cfg = ImportConfig {
+        range_topics: a.range_topics.clone(),
+        poses,
+        stops,
+        max_clock_jump_s: a.max_clock_jump_s,
+    };
     atomic::check_not_input("--out", &a.out, &[a.bag.as_path()])?;
     atomic::check_file_target(&a.out)?;
     let messages = read_bag(&a.bag)?;

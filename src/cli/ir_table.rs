@@ -74,7 +74,9 @@ pub fn run(a: Args) -> Result<()> {
     })?;
     let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize + 1;
     let distances: Vec<f64> = (0..n).map(|k| a.from + k as f64 * a.step).collect();
-    let ir = IrModel::for_robot(&crate::robot_description::RobotDescription::resolve(&a.robot)?);
+    let ir = IrModel::for_robot(&crate::robot_description::RobotDescription::resolve(
+        &a.robot,
+    )?);
     if a.raw {
         println!("distance_mm,sensor,reading");
         let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(a.seed);
@@ -88,14 +90,7 @@ pub fn run(a: Args) -> Result<()> {
         }
         return Ok(());
     }
-    let rows = ir_table(
-        &ir,
-        a.sensor,
-        refl,
-        &distances,
-        a.samples,
-        a.seed,
-    );
+    let rows = ir_table(&ir, a.sensor, refl, &distances, a.samples, a.seed);
     println!("distance_mm,mean,min,max,std");
     for r in rows {
         println!(

@@ -8,9 +8,7 @@ use crate::eval::coverage::explore_report;
 use crate::limits::MemoryArg;
 use crate::odometry::{Calibration, RecalibrationPolicy};
 use crate::output::{check_file_target, check_not_input};
-use crate::robot::simulator::{
-    simulate_with_progress, SimConfig, SimSummary,
-};
+use crate::robot::simulator::{simulate_with_progress, SimConfig, SimSummary};
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};

@@ -8,7 +8,6 @@ use clap::Args as ClapArgs;
 use indicatif::ProgressBar;
 
 use crate::constants::{TARGET_MSE, TRAINING_HEADINGS};
-use crate::robot_description::{RobotDescription, DEFAULT_ROBOT};
 use crate::eval::generated_training::{train_in_generated_worlds, GeneratedTraining};
 use crate::eval::world_gen::WorldKind;
 use crate::ism::trainer::{
@@ -19,6 +18,7 @@ use crate::ism::training_set::{
     self, SetConfig, TargetMode, DEFAULT_POINTS_PER_PATTERN, TRAINING_POSITIONS_PATH,
     TRAINING_WORLD_PATH,
 };
+use crate::robot_description::{RobotDescription, DEFAULT_ROBOT};
 use crate::world::World;
 use crate::{Error, Result};
 
@@ -287,10 +287,17 @@ fn train_recorded(
             ));
         }
         let max = robot.reading_max();
-        if let Some(s) = log.stops.iter().find(|s| s.sensors.iter().any(|&v| v > max)) {
+        if let Some(s) = log
+            .stops
+            .iter()
+            .find(|s| s.sensors.iter().any(|&v| v > max))
+        {
             return Err(Error::invalid(
                 p,
-                format!("stop {}: a reading is beyond the robot's largest reading {max}", s.stop),
+                format!(
+                    "stop {}: a reading is beyond the robot's largest reading {max}",
+                    s.stop
+                ),
             ));
         }
         for s in &log.stops {

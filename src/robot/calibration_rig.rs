@@ -4,15 +4,21 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::geometry::Pose;
-use crate::robot_description::RobotDescription;
 use crate::robot::IrModel;
+use crate::robot_description::RobotDescription;
 use crate::world::{Shape, ShapeKind, World};
 
 /// A world holding one long flat wall, and the robot pose that puts sensor `i`
 /// `distance_mm` from it, facing it at 90° (plus `turn_rad` of wall rotation about
 /// the axis point, and `offset_mm` of the wall moved along itself).
 pub fn wall_rig(i: usize, distance_mm: f64, reflectivity: f64, turn_rad: f64) -> (World, Pose) {
-    wall_rig_for(&RobotDescription::khepera(), i, distance_mm, reflectivity, turn_rad)
+    wall_rig_for(
+        &RobotDescription::khepera(),
+        i,
+        distance_mm,
+        reflectivity,
+        turn_rad,
+    )
 }
 
 /// [`wall_rig`] for sensor `i` of a described robot.

@@ -431,7 +431,14 @@ pub fn replay_odometry(
     recalibration: Option<RecalibrationPolicy>,
     seed: u64,
 ) -> (f64, f64) {
-    replay_odometry_with(&Kinematics::KHEPERA, start, summary, calibration, recalibration, seed)
+    replay_odometry_with(
+        &Kinematics::KHEPERA,
+        start,
+        summary,
+        calibration,
+        recalibration,
+        seed,
+    )
 }
 
 /// [`replay_odometry`] for a robot with drive geometry `kin`.

@@ -62,7 +62,12 @@ pub fn parse_table(text: &str, path: &Path, reading_max: u16) -> Result<Vec<Cali
         };
         let cell = |k: usize, name: &str| -> Result<&str> {
             cells.get(c[k]).copied().ok_or_else(|| {
-                Error::parse(path, n, name, format!("the row has {} columns, no {name}", cells.len()))
+                Error::parse(
+                    path,
+                    n,
+                    name,
+                    format!("the row has {} columns, no {name}", cells.len()),
+                )
             })
         };
         let num = |k: usize, name: &str| -> Result<f64> {
@@ -74,35 +79,72 @@ pub fn parse_table(text: &str, path: &Path, reading_max: u16) -> Result<Vec<Cali
         };
         let distance_mm = num(0, "distance_mm")?;
         if !(0.0..=2000.0).contains(&distance_mm) {
-            return Err(Error::parse(path, n, "distance_mm", format!("{distance_mm} is outside 0..=2000 mm")));
+            return Err(Error::parse(
+                path,
+                n,
+                "distance_mm",
+                format!("{distance_mm} is outside 0..=2000 mm"),
+            ));
         }
         let t = cell(1, "sensor")?;
         let sensor = t
             .parse::<usize>()
             .ok()
             .filter(|s| *s < N_SENSORS)
-            .ok_or_else(|| Error::parse(path, n, "sensor", format!("expected a sensor index 0..{}, got {t:?}", N_SENSORS - 1)))?;
+            .ok_or_else(|| {
+                Error::parse(
+                    path,
+                    n,
+                    "sensor",
+                    format!("expected a sensor index 0..{}, got {t:?}", N_SENSORS - 1),
+                )
+            })?;
         let reading = num(2, "reading")?;
         if !(0.0..=f64::from(reading_max)).contains(&reading) {
-            return Err(Error::parse(path, n, "reading", format!("{reading} is outside the robot's 0..{reading_max}")));
+            return Err(Error::parse(
+                path,
+                n,
+                "reading",
+                format!("{reading} is outside the robot's 0..{reading_max}"),
+            ));
         }
         if rows.len() >= MAX_CALIBRATION_ROWS {
-            return Err(Error::parse(path, n, "(row)", format!("more than {MAX_CALIBRATION_ROWS} rows (a fixed limit of gridfuse)")));
+            return Err(Error::parse(
+                path,
+                n,
+                "(row)",
+                format!("more than {MAX_CALIBRATION_ROWS} rows (a fixed limit of gridfuse)"),
+            ));
         }
-        rows.push(CalibrationReading { distance_mm, sensor, reading });
+        rows.push(CalibrationReading {
+            distance_mm,
+            sensor,
+            reading,
+        });
     }
     if cols.is_none() {
-        return Err(Error::parse(path, 1, "(header)", "empty table: no header line"));
+        return Err(Error::parse(
+            path,
+            1,
+            "(header)",
+            "empty table: no header line",
+        ));
     }
     Ok(rows)
 }
 
 /// Fits `base`'s response curves and noise to the readings (see the module docs).
-pub fn fit(base: &RobotDescription, rows: &[CalibrationReading], path: &Path) -> Result<RobotDescription> {
+pub fn fit(
+    base: &RobotDescription,
+    rows: &[CalibrationReading],
+    path: &Path,
+) -> Result<RobotDescription> {
     // distance (as bits, ordered) → per sensor (sum, sum², n).
     let mut by_d: BTreeMap<u64, [(f64, f64, usize); N_SENSORS]> = BTreeMap::new();
     for r in rows {
-        let e = by_d.entry(r.distance_mm.to_bits()).or_insert([(0.0, 0.0, 0); N_SENSORS]);
+        let e = by_d
+            .entry(r.distance_mm.to_bits())
+            .or_insert([(0.0, 0.0, 0); N_SENSORS]);
         let s = &mut e[r.sensor];
         s.0 += r.reading;
         s.1 += r.reading * r.reading;
@@ -111,7 +153,10 @@ pub fn fit(base: &RobotDescription, rows: &[CalibrationReading], path: &Path) ->
     let mut ds: Vec<f64> = by_d.keys().map(|b| f64::from_bits(*b)).collect();
     ds.sort_by(f64::total_cmp);
     if ds.len() < 2 {
-        return Err(Error::invalid(path, format!("needs readings at 2 distances or more, got {}", ds.len())));
+        return Err(Error::invalid(
+            path,
+            format!("needs readings at 2 distances or more, got {}", ds.len()),
+        ));
     }
     let mut means = vec![vec![0.0; ds.len()]; N_SENSORS];
     let mut sigma = vec![(0.0, 0.0); ds.len()];
@@ -152,7 +197,12 @@ pub fn fit(base: &RobotDescription, rows: &[CalibrationReading], path: &Path) ->
     if out.cone.max_range_mm < *ds.last().expect("2 distances") {
         out.cone.max_range_mm = *ds.last().expect("2 distances");
     }
-    out.check().map_err(|(field, m)| Error::invalid(path, format!("the fitted description is not valid: {field}: {m}")))?;
+    out.check().map_err(|(field, m)| {
+        Error::invalid(
+            path,
+            format!("the fitted description is not valid: {field}: {m}"),
+        )
+    })?;
     Ok(out)
 }
 
@@ -163,12 +213,25 @@ mod tests {
 
     #[test]
     fn table_errors_name_line_and_column() {
-        let e = parse_table("distance_mm,sensor,reading\n10,9,500\n", Path::new("t.csv"), 1023).unwrap_err();
+        let e = parse_table(
+            "distance_mm,sensor,reading\n10,9,500\n",
+            Path::new("t.csv"),
+            1023,
+        )
+        .unwrap_err();
         let s = e.to_string();
-        assert!(s.contains("t.csv") && s.contains('2') && s.contains("sensor"), "{s}");
+        assert!(
+            s.contains("t.csv") && s.contains('2') && s.contains("sensor"),
+            "{s}"
+        );
         let e = parse_table("d,sensor,reading\n", Path::new("t.csv"), 1023).unwrap_err();
         assert!(e.to_string().contains("distance_mm"), "{e}");
-        let e = parse_table("distance_mm,sensor,reading\n10,1,5000\n", Path::new("t.csv"), 1023).unwrap_err();
+        let e = parse_table(
+            "distance_mm,sensor,reading\n10,1,5000\n",
+            Path::new("t.csv"),
+            1023,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains("reading"), "{e}");
     }
 }

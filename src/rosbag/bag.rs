@@ -48,7 +48,10 @@ pub fn bag_files(path: &Path) -> Result<Vec<(PathBuf, BagFormat)>> {
         vec![path.to_path_buf()]
     };
     if candidates.is_empty() {
-        return Err(Error::invalid(path, "no .mcap or .db3 file in the bag folder"));
+        return Err(Error::invalid(
+            path,
+            "no .mcap or .db3 file in the bag folder",
+        ));
     }
     let mut total = 0u64;
     let mut out = Vec::new();
@@ -58,7 +61,10 @@ pub fn bag_files(path: &Path) -> Result<Vec<(PathBuf, BagFormat)>> {
         if total > MAX_BAG_BYTES {
             return Err(Error::invalid(
                 &p,
-                format!("the bag is larger than {} GiB (a fixed limit of gridfuse): import it in parts", MAX_BAG_BYTES >> 30),
+                format!(
+                    "the bag is larger than {} GiB (a fixed limit of gridfuse): import it in parts",
+                    MAX_BAG_BYTES >> 30
+                ),
             ));
         }
         let mut head = [0u8; 16];
@@ -74,7 +80,10 @@ pub fn bag_files(path: &Path) -> Result<Vec<(PathBuf, BagFormat)>> {
         } else if n == 0 {
             return Err(Error::invalid(&p, "empty file: not a bag"));
         } else {
-            return Err(Error::invalid(&p, "neither MCAP nor SQLite 3: not a rosbag2 file"));
+            return Err(Error::invalid(
+                &p,
+                "neither MCAP nor SQLite 3: not a rosbag2 file",
+            ));
         };
         out.push((p, format));
     }
@@ -124,9 +133,12 @@ fn read_mcap(path: &Path, out: &mut Vec<BagMessage>) -> Result<()> {
 }
 
 fn read_sqlite(path: &Path, out: &mut Vec<BagMessage>) -> Result<()> {
-    let sql = |e: rusqlite::Error| Error::invalid(path, format!("not a readable rosbag2 SQLite file: {e}"));
-    let db = rusqlite::Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
-        .map_err(sql)?;
+    let sql = |e: rusqlite::Error| {
+        Error::invalid(path, format!("not a readable rosbag2 SQLite file: {e}"))
+    };
+    let db =
+        rusqlite::Connection::open_with_flags(path, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)
+            .map_err(sql)?;
     let mut topics = std::collections::HashMap::new();
     {
         let mut q = db
@@ -134,13 +146,21 @@ fn read_sqlite(path: &Path, out: &mut Vec<BagMessage>) -> Result<()> {
             .map_err(sql)?;
         let rows = q
             .query_map([], |r| {
-                Ok((r.get::<_, i64>(0)?, r.get::<_, String>(1)?, r.get::<_, String>(2)?, r.get::<_, String>(3)?))
+                Ok((
+                    r.get::<_, i64>(0)?,
+                    r.get::<_, String>(1)?,
+                    r.get::<_, String>(2)?,
+                    r.get::<_, String>(3)?,
+                ))
             })
             .map_err(sql)?;
         for row in rows {
             let (id, name, ty, ser) = row.map_err(sql)?;
             if ser != "cdr" {
-                return Err(Error::invalid(path, format!("topic {name}: serialization {ser:?}, not cdr (ROS 2's)")));
+                return Err(Error::invalid(
+                    path,
+                    format!("topic {name}: serialization {ser:?}, not cdr (ROS 2's)"),
+                ));
             }
             topics.insert(id, (name, ty));
         }
@@ -149,14 +169,28 @@ fn read_sqlite(path: &Path, out: &mut Vec<BagMessage>) -> Result<()> {
         .prepare("SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id")
         .map_err(sql)?;
     let rows = q
-        .query_map([], |r| Ok((r.get::<_, i64>(0)?, r.get::<_, i64>(1)?, r.get::<_, Vec<u8>>(2)?)))
+        .query_map([], |r| {
+            Ok((
+                r.get::<_, i64>(0)?,
+                r.get::<_, i64>(1)?,
+                r.get::<_, Vec<u8>>(2)?,
+            ))
+        })
         .map_err(sql)?;
     for row in rows {
         let (tid, t, data) = row.map_err(sql)?;
         let (topic, type_name) = topics.get(&tid).cloned().ok_or_else(|| {
-            Error::invalid(path, format!("a message names topic id {tid}, which the topics table lacks"))
+            Error::invalid(
+                path,
+                format!("a message names topic id {tid}, which the topics table lacks"),
+            )
         })?;
-        out.push(BagMessage { topic, type_name, log_time_ns: t, data });
+        out.push(BagMessage {
+            topic,
+            type_name,
+            log_time_ns: t,
+            data,
+        });
     }
     Ok(())
 }
@@ -175,7 +209,10 @@ fn schema_text(type_name: &str) -> &'static str {
 /// `metadata.yaml` and `bag_0.mcap` or `bag_0.db3`.
 pub fn write_bag(dir: &Path, format: BagFormat, messages: &[BagMessage]) -> Result<()> {
     if dir.exists() {
-        return Err(Error::invalid(dir, "exists already: a bag is written to a new folder"));
+        return Err(Error::invalid(
+            dir,
+            "exists already: a bag is written to a new folder",
+        ));
     }
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut topics: Vec<(String, String)> = Vec::new();
@@ -193,7 +230,9 @@ pub fn write_bag(dir: &Path, format: BagFormat, messages: &[BagMessage]) -> Resu
         BagFormat::Mcap => write_mcap(&path, &topics, messages)?,
         BagFormat::Sqlite => write_sqlite(&path, &topics, messages)?,
     }
-    let (t0, t1) = messages.iter().fold((i64::MAX, i64::MIN), |(a, b), m| (a.min(m.log_time_ns), b.max(m.log_time_ns)));
+    let (t0, t1) = messages.iter().fold((i64::MAX, i64::MIN), |(a, b), m| {
+        (a.min(m.log_time_ns), b.max(m.log_time_ns))
+    });
     let mut yaml = format!(
         "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: {storage}\n  relative_file_paths:\n    - {file}\n  duration:\n    nanoseconds: {}\n  starting_time:\n    nanoseconds_since_epoch: {}\n  message_count: {}\n  topics_with_message_count:\n",
         if messages.is_empty() { 0 } else { t1 - t0 },
@@ -218,8 +257,12 @@ fn write_mcap(path: &Path, topics: &[(String, String)], messages: &[BagMessage])
         .map_err(err)?;
     let mut ids = std::collections::HashMap::new();
     for (t, ty) in topics {
-        let schema = w.add_schema(ty, "ros2msg", schema_text(ty).as_bytes()).map_err(err)?;
-        let ch = w.add_channel(schema, t, "cdr", &Default::default()).map_err(err)?;
+        let schema = w
+            .add_schema(ty, "ros2msg", schema_text(ty).as_bytes())
+            .map_err(err)?;
+        let ch = w
+            .add_channel(schema, t, "cdr", &Default::default())
+            .map_err(err)?;
         ids.insert(t.clone(), ch);
     }
     for (seq, m) in messages.iter().enumerate() {
@@ -261,8 +304,13 @@ fn write_sqlite(path: &Path, topics: &[(String, String)], messages: &[BagMessage
             .prepare("INSERT INTO messages (topic_id, timestamp, data) VALUES (?1, ?2, ?3)")
             .map_err(sql)?;
         for m in messages {
-            let tid = topics.iter().position(|(t, _)| *t == m.topic).expect("listed") as i64 + 1;
-            q.execute(rusqlite::params![tid, m.log_time_ns, m.data]).map_err(sql)?;
+            let tid = topics
+                .iter()
+                .position(|(t, _)| *t == m.topic)
+                .expect("listed") as i64
+                + 1;
+            q.execute(rusqlite::params![tid, m.log_time_ns, m.data])
+                .map_err(sql)?;
         }
     }
     tx.commit().map_err(sql)

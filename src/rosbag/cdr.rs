@@ -70,7 +70,11 @@ impl<'a> CdrReader<'a> {
     /// A `u32`.
     pub fn u32(&mut self, what: &str) -> Result<u32, CdrError> {
         let b: [u8; 4] = self.take(4, 4, what)?.try_into().expect("4 bytes");
-        Ok(if self.little { u32::from_le_bytes(b) } else { u32::from_be_bytes(b) })
+        Ok(if self.little {
+            u32::from_le_bytes(b)
+        } else {
+            u32::from_be_bytes(b)
+        })
     }
 
     /// An `i32`.
@@ -86,14 +90,21 @@ impl<'a> CdrReader<'a> {
     /// An `f64`.
     pub fn f64(&mut self, what: &str) -> Result<f64, CdrError> {
         let b: [u8; 8] = self.take(8, 8, what)?.try_into().expect("8 bytes");
-        Ok(f64::from_bits(if self.little { u64::from_le_bytes(b) } else { u64::from_be_bytes(b) }))
+        Ok(f64::from_bits(if self.little {
+            u64::from_le_bytes(b)
+        } else {
+            u64::from_be_bytes(b)
+        }))
     }
 
     /// A string.
     pub fn string(&mut self, what: &str) -> Result<String, CdrError> {
         let n = self.u32(what)? as usize;
         if n > self.data.len() {
-            return Err(CdrError(format!("{what}: a string of {n} bytes in a {}-byte message", self.data.len() + 4)));
+            return Err(CdrError(format!(
+                "{what}: a string of {n} bytes in a {}-byte message",
+                self.data.len() + 4
+            )));
         }
         let b = self.take(n, 1, what)?;
         let b = b.strip_suffix(&[0]).unwrap_or(b);
@@ -104,7 +115,10 @@ impl<'a> CdrReader<'a> {
     pub fn count(&mut self, what: &str, min_elem_bytes: usize) -> Result<usize, CdrError> {
         let n = self.u32(what)? as usize;
         if n.saturating_mul(min_elem_bytes.max(1)) > self.data.len() {
-            return Err(CdrError(format!("{what}: {n} elements cannot fit in a {}-byte message", self.data.len() + 4)));
+            return Err(CdrError(format!(
+                "{what}: {n} elements cannot fit in a {}-byte message",
+                self.data.len() + 4
+            )));
         }
         Ok(n)
     }

@@ -27,7 +27,9 @@ use crate::constants::N_SENSORS;
 use crate::geometry::{wrap_angle, Pose};
 use crate::robot_description::RobotDescription;
 use crate::rosbag::bag::BagMessage;
-use crate::rosbag::messages::{decode_tf, Odometry, PlanarPose, Range, ODOMETRY_TYPE, RANGE_TYPE, TF_TYPE};
+use crate::rosbag::messages::{
+    decode_tf, Odometry, PlanarPose, Range, ODOMETRY_TYPE, RANGE_TYPE, TF_TYPE,
+};
 use crate::runlog::{LogHeader, LogStop, RunLog};
 use crate::{Error, Result};
 
@@ -178,10 +180,19 @@ pub fn import(
             types.push((&m.topic, &m.type_name));
         }
     }
-    let listed = || types.iter().map(|(t, ty)| format!("{t} ({ty})")).collect::<Vec<_>>().join(", ");
+    let listed = || {
+        types
+            .iter()
+            .map(|(t, ty)| format!("{t} ({ty})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let need = |topic: &str, ty: &str| -> Result<()> {
         match types.iter().find(|(t, _)| *t == topic) {
-            None => Err(Error::invalid(path, format!("topic {topic} is not in the bag (it has: {})", listed()))),
+            None => Err(Error::invalid(
+                path,
+                format!("topic {topic} is not in the bag (it has: {})", listed()),
+            )),
             Some((_, t)) if !t.is_empty() && *t != ty => Err(Error::invalid(
                 path,
                 format!("topic {topic} carries {t}, not {ty}"),
@@ -197,7 +208,9 @@ pub fn import(
         PoseTopic::Tf { topic, .. } => need(topic, TF_TYPE)?,
     }
 
-    let bad = |topic: &str, k: usize, e: String| Error::invalid(path, format!("topic {topic}, message {k}: {e}"));
+    let bad = |topic: &str, k: usize, e: String| {
+        Error::invalid(path, format!("topic {topic}, message {k}: {e}"))
+    };
     let mut poses: Vec<(i64, Pose)> = Vec::new();
     let mut ranges: Vec<Vec<(i64, f64)>> = vec![Vec::new(); N_SENSORS];
     let mut last: std::collections::HashMap<String, i64> = Default::default();
@@ -241,16 +254,23 @@ pub fn import(
                 let o = Odometry::decode(&m.data).map_err(|e| bad(&m.topic, k, e.0))?;
                 let t = stamp(o.header.stamp_ns, m.log_time_ns);
                 check_time(&m.topic, t, k)?;
-                if !(o.pose.x_m.is_finite() && o.pose.y_m.is_finite() && o.pose.yaw_rad.is_finite()) {
+                if !(o.pose.x_m.is_finite() && o.pose.y_m.is_finite() && o.pose.yaw_rad.is_finite())
+                {
                     return Err(bad(&m.topic, k, "the pose is not finite".into()));
                 }
                 poses.push((t, to_pose(&o.pose)));
             }
-            PoseTopic::Tf { topic, parent, child } if *topic == m.topic => {
+            PoseTopic::Tf {
+                topic,
+                parent,
+                child,
+            } if *topic == m.topic => {
                 let tf = decode_tf(&m.data).map_err(|e| bad(&m.topic, k, e.0))?;
                 for tr in tf {
                     let strip = |s: &str| s.trim_start_matches('/').to_string();
-                    if strip(&tr.header.frame_id) == strip(parent) && strip(&tr.child_frame_id) == strip(child) {
+                    if strip(&tr.header.frame_id) == strip(parent)
+                        && strip(&tr.child_frame_id) == strip(child)
+                    {
                         let t = stamp(tr.header.stamp_ns, m.log_time_ns);
                         check_time(&m.topic, t, k)?;
                         poses.push((t, to_pose(&tr.pose)));
@@ -263,13 +283,20 @@ pub fn import(
     if poses.is_empty() {
         let what = match &cfg.poses {
             PoseTopic::Odometry(t) => format!("no pose on {t}"),
-            PoseTopic::Tf { topic, parent, child } => format!("no {parent} → {child} transform on {topic}"),
+            PoseTopic::Tf {
+                topic,
+                parent,
+                child,
+            } => format!("no {parent} → {child} transform on {topic}"),
         };
         return Err(Error::invalid(path, what));
     }
     for (i, r) in ranges.iter().enumerate() {
         if r.is_empty() {
-            return Err(Error::invalid(path, format!("topic {} has no usable range", cfg.range_topics[i])));
+            return Err(Error::invalid(
+                path,
+                format!("topic {} has no usable range", cfg.range_topics[i]),
+            ));
         }
     }
     poses.sort_by_key(|p| p.0);
@@ -348,7 +375,11 @@ pub fn import(
 fn stop_windows(poses: &[(i64, Pose)], rule: &StopRule) -> Vec<(i64, i64, Pose)> {
     let mut out = Vec::new();
     match *rule {
-        StopRule::Stationary { min_ms, still_mm, still_deg } => {
+        StopRule::Stationary {
+            min_ms,
+            still_mm,
+            still_deg,
+        } => {
             let min_ns = (min_ms * 1e6) as i64;
             let still_rad = still_deg.to_radians();
             let mut s = 0usize;
@@ -366,7 +397,11 @@ fn stop_windows(poses: &[(i64, Pose)], rule: &StopRule) -> Vec<(i64, i64, Pose)>
             }
             close(s, poses.len() - 1, &mut out);
         }
-        StopRule::Travel { every_mm, every_deg, window_ms } => {
+        StopRule::Travel {
+            every_mm,
+            every_deg,
+            window_ms,
+        } => {
             let w = (window_ms * 1e6) as i64;
             let every_rad = every_deg.to_radians();
             let (mut dist, mut turn) = (0.0, 0.0);

@@ -113,7 +113,13 @@ pub fn yaw(x: f64, y: f64, z: f64, w: f64) -> f64 {
 
 fn write_pose(w: &mut CdrWriter, p: &PlanarPose) {
     let (s, c) = (0.5 * p.yaw_rad).sin_cos();
-    w.f64(p.x_m).f64(p.y_m).f64(0.0).f64(0.0).f64(0.0).f64(s).f64(c);
+    w.f64(p.x_m)
+        .f64(p.y_m)
+        .f64(0.0)
+        .f64(0.0)
+        .f64(0.0)
+        .f64(s)
+        .f64(c);
 }
 
 /// `nav_msgs/msg/Odometry`, its header, child frame and pose (the twist is not read).
@@ -205,18 +211,39 @@ mod tests {
     #[test]
     fn messages_round_trip_and_truncation_is_an_error() {
         // Frame names of every length: a string's bytes are not aligned.
-        let h = Header { stamp_ns: 12_345_678_901, frame_id: "odom".into() };
-        let r = Range { header: h.clone(), radiation_type: 1, field_of_view: 0.26, min_range: 0.005, max_range: 0.07, range: 0.031 };
+        let h = Header {
+            stamp_ns: 12_345_678_901,
+            frame_id: "odom".into(),
+        };
+        let r = Range {
+            header: h.clone(),
+            radiation_type: 1,
+            field_of_view: 0.26,
+            min_range: 0.005,
+            max_range: 0.07,
+            range: 0.031,
+        };
         assert_eq!(Range::decode(&r.encode()).unwrap(), r);
         let o = Odometry {
-            header: Header { frame_id: "odom".into(), ..h.clone() },
+            header: Header {
+                frame_id: "odom".into(),
+                ..h.clone()
+            },
             child_frame_id: "base_link".into(),
-            pose: PlanarPose { x_m: 0.25, y_m: -0.5, yaw_rad: 2.5 },
+            pose: PlanarPose {
+                x_m: 0.25,
+                y_m: -0.5,
+                yaw_rad: 2.5,
+            },
         };
         let back = Odometry::decode(&o.encode()).unwrap();
         assert_eq!(back.header, o.header);
         assert!((back.pose.yaw_rad - 2.5).abs() < 1e-12 && back.pose.x_m == 0.25);
-        let t = Transform { header: o.header.clone(), child_frame_id: "base_link".into(), pose: o.pose };
+        let t = Transform {
+            header: o.header.clone(),
+            child_frame_id: "base_link".into(),
+            pose: o.pose,
+        };
         let tf = decode_tf(&encode_tf(&[t.clone(), t.clone()])).unwrap();
         assert_eq!(tf.len(), 2);
         let bytes = r.encode();

@@ -21,12 +21,22 @@ const HZ_NS: i64 = 100_000_000;
 fn epuck_log(stops: usize) -> RunLog {
     let robot = RobotDescription::builtin("epuck").unwrap();
     let world = World::builtin("four_boxes").unwrap();
-    let cfg = SimConfig { stops, seed: 7, ..SimConfig::default() }.with_umbmark_for(&robot).unwrap();
+    let cfg = SimConfig {
+        stops,
+        seed: 7,
+        ..SimConfig::default()
+    }
+    .with_umbmark_for(&robot)
+    .unwrap();
     simulate(&world, &IrModel::for_robot(&robot), &cfg).0
 }
 
 fn planar(p: Pose) -> PlanarPose {
-    PlanarPose { x_m: p.x / 1000.0, y_m: p.y / 1000.0, yaw_rad: p.theta }
+    PlanarPose {
+        x_m: p.x / 1000.0,
+        y_m: p.y / 1000.0,
+        yaw_rad: p.theta,
+    }
 }
 
 /// A continuous recording of `log`: per stop 1 s standing (10 poses, 10 ranges per
@@ -39,19 +49,43 @@ fn bag_messages(log: &RunLog, tf: bool) -> Vec<BagMessage> {
     let t_start = 1_700_000_000_000_000_000i64;
     let mut t = t_start;
     let push_pose = |out: &mut Vec<BagMessage>, t: i64, p: Pose| {
-        let header = Header { stamp_ns: t, frame_id: "odom".into() };
+        let header = Header {
+            stamp_ns: t,
+            frame_id: "odom".into(),
+        };
         if tf {
-            let tr = Transform { header, child_frame_id: "base_link".into(), pose: planar(p) };
-            out.push(BagMessage { topic: "/tf".into(), type_name: "tf2_msgs/msg/TFMessage".into(), log_time_ns: t, data: encode_tf(&[tr]) });
+            let tr = Transform {
+                header,
+                child_frame_id: "base_link".into(),
+                pose: planar(p),
+            };
+            out.push(BagMessage {
+                topic: "/tf".into(),
+                type_name: "tf2_msgs/msg/TFMessage".into(),
+                log_time_ns: t,
+                data: encode_tf(&[tr]),
+            });
         } else {
-            let o = Odometry { header, child_frame_id: "base_link".into(), pose: planar(p) };
-            out.push(BagMessage { topic: "/odom".into(), type_name: "nav_msgs/msg/Odometry".into(), log_time_ns: t, data: o.encode() });
+            let o = Odometry {
+                header,
+                child_frame_id: "base_link".into(),
+                pose: planar(p),
+            };
+            out.push(BagMessage {
+                topic: "/odom".into(),
+                type_name: "nav_msgs/msg/Odometry".into(),
+                log_time_ns: t,
+                data: o.encode(),
+            });
         }
     };
     let push_ranges = |out: &mut Vec<BagMessage>, t: i64, reading: &[u16; 8]| {
         for i in 0..8 {
             let r = Range {
-                header: Header { stamp_ns: t, frame_id: format!("ps{i}") },
+                header: Header {
+                    stamp_ns: t,
+                    frame_id: format!("ps{i}"),
+                },
                 radiation_type: 1,
                 field_of_view: 0.26,
                 min_range: 0.0,
@@ -64,7 +98,12 @@ fn bag_messages(log: &RunLog, tf: bool) -> Vec<BagMessage> {
                     reading_to_range(&robot, i, f64::from(reading[i]))
                 },
             };
-            out.push(BagMessage { topic: format!("/ps{i}"), type_name: "sensor_msgs/msg/Range".into(), log_time_ns: t + 1000, data: r.encode() });
+            out.push(BagMessage {
+                topic: format!("/ps{i}"),
+                type_name: "sensor_msgs/msg/Range".into(),
+                log_time_ns: t + 1000,
+                data: r.encode(),
+            });
         }
     };
     for (k, s) in log.stops.iter().enumerate() {
@@ -77,7 +116,11 @@ fn bag_messages(log: &RunLog, tf: bool) -> Vec<BagMessage> {
             for j in 1..=5 {
                 let f = j as f64 / 6.0;
                 let (a, b) = (s.odom_pose, next.odom_pose);
-                let p = Pose::new(a.x + f * (b.x - a.x), a.y + f * (b.y - a.y), wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)));
+                let p = Pose::new(
+                    a.x + f * (b.x - a.x),
+                    a.y + f * (b.y - a.y),
+                    wrap_angle(a.theta + f * wrap_angle(b.theta - a.theta)),
+                );
                 push_pose(&mut out, t, p);
                 push_ranges(&mut out, t, &next.readings[0]);
                 t += HZ_NS;
@@ -88,14 +131,25 @@ fn bag_messages(log: &RunLog, tf: bool) -> Vec<BagMessage> {
 }
 
 fn iou(dir: &Path) -> f64 {
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
-    m["maps"][0]["iou_occupied"].as_f64().or_else(|| m["iou_occupied"].as_f64()).unwrap_or_else(|| panic!("{m}"))
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("metrics.json")).unwrap()).unwrap();
+    m["maps"][0]["iou_occupied"]
+        .as_f64()
+        .or_else(|| m["iou_occupied"].as_f64())
+        .unwrap_or_else(|| panic!("{m}"))
 }
 
 fn fuse(log: &Path, out: &Path) -> f64 {
     let (c, _, e) = gridfuse(&[
-        "fuse", "--log", log.to_str().unwrap(), "--world", "builtin:four_boxes", "--backend", "cpu",
-        "--out", out.to_str().unwrap(),
+        "fuse",
+        "--log",
+        log.to_str().unwrap(),
+        "--world",
+        "builtin:four_boxes",
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
     ]);
     assert_eq!(c, 0, "{e}");
     iou(out)
@@ -109,11 +163,22 @@ fn epuck_bags_import_to_logs_that_map_like_the_run() {
     let original = d.join("run.jsonl");
     log.save(&original).unwrap();
     let iou_run = fuse(&original, &d.join("map_run"));
-    for (name, format, tf) in [("mcap", BagFormat::Mcap, false), ("sqlite", BagFormat::Sqlite, false), ("mcap_tf", BagFormat::Mcap, true)] {
+    for (name, format, tf) in [
+        ("mcap", BagFormat::Mcap, false),
+        ("sqlite", BagFormat::Sqlite, false),
+        ("mcap_tf", BagFormat::Mcap, true),
+    ] {
         let bag = d.join(format!("bag_{name}"));
         write_bag(&bag, format, &bag_messages(&log, tf)).unwrap();
         let out = d.join(format!("{name}.jsonl"));
-        let mut args = vec!["import-bag", bag.to_str().unwrap(), "--robot", "builtin:epuck", "--out", out.to_str().unwrap()];
+        let mut args = vec![
+            "import-bag",
+            bag.to_str().unwrap(),
+            "--robot",
+            "builtin:epuck",
+            "--out",
+            out.to_str().unwrap(),
+        ];
         if tf {
             args.push("--poses-from-tf");
         }
@@ -127,7 +192,10 @@ fn epuck_bags_import_to_logs_that_map_like_the_run() {
         assert!(n >= 950 && n <= 1000, "{name}: {n} stops");
         let iou_bag = fuse(&out, &d.join(format!("map_{name}")));
         eprintln!("{name}: {n} stops, IoU {iou_bag:.4} against the run's {iou_run:.4}");
-        assert!((iou_bag - iou_run).abs() <= 0.01, "{name}: IoU {iou_bag} vs {iou_run}");
+        assert!(
+            (iou_bag - iou_run).abs() <= 0.01,
+            "{name}: IoU {iou_bag} vs {iou_run}"
+        );
     }
 }
 
@@ -139,7 +207,12 @@ fn malformed_bags_are_one_line_errors() {
     let good = bag_messages(&log, false);
     let run = |bag: &Path, extra: &[&str]| -> String {
         let out = d.join("x.jsonl");
-        let mut args = vec!["import-bag", bag.to_str().unwrap(), "--out", out.to_str().unwrap()];
+        let mut args = vec![
+            "import-bag",
+            bag.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
         args.extend_from_slice(extra);
         let (c, _, e) = gridfuse(&args);
         assert_ne!(c, 0, "{e}");
@@ -162,10 +235,22 @@ fn malformed_bags_are_one_line_errors() {
     assert!(e.contains("/ps3 is not in the bag"), "{e}");
     let wrong: Vec<BagMessage> = good
         .iter()
-        .map(|m| if m.topic == "/odom" { BagMessage { type_name: "geometry_msgs/msg/PoseStamped".into(), ..m.clone() } } else { m.clone() })
+        .map(|m| {
+            if m.topic == "/odom" {
+                BagMessage {
+                    type_name: "geometry_msgs/msg/PoseStamped".into(),
+                    ..m.clone()
+                }
+            } else {
+                m.clone()
+            }
+        })
         .collect();
     let e = run(&bag("wrong_type", wrong, BagFormat::Mcap), &[]);
-    assert!(e.contains("/odom carries geometry_msgs/msg/PoseStamped"), "{e}");
+    assert!(
+        e.contains("/odom carries geometry_msgs/msg/PoseStamped"),
+        "{e}"
+    );
     // The clock goes back 100 s half-way (a restarted simulation).
     let half = good.len() / 2;
     let jumped: Vec<BagMessage> = good
@@ -177,7 +262,10 @@ fn malformed_bags_are_one_line_errors() {
             }
             let mut o = Odometry::decode(&m.data).unwrap();
             o.header.stamp_ns -= 100_000_000_000;
-            BagMessage { data: o.encode(), ..m.clone() }
+            BagMessage {
+                data: o.encode(),
+                ..m.clone()
+            }
         })
         .collect();
     let e = run(&bag("jump", jumped, BagFormat::Mcap), &[]);
@@ -196,10 +284,16 @@ fn malformed_bags_are_one_line_errors() {
     let e = run(&empty_file, &[]);
     assert!(e.contains("empty file"), "{e}");
     // Poses asked from tf in a bag that has none.
-    let e = run(&bag("no_tf", good.clone(), BagFormat::Mcap), &["--poses-from-tf"]);
+    let e = run(
+        &bag("no_tf", good.clone(), BagFormat::Mcap),
+        &["--poses-from-tf"],
+    );
     assert!(e.contains("/tf is not in the bag"), "{e}");
     // A robot that never stands still long enough.
-    let e = run(&bag("short", good, BagFormat::Mcap), &["--still-ms", "5000"]);
+    let e = run(
+        &bag("short", good, BagFormat::Mcap),
+        &["--still-ms", "5000"],
+    );
     assert!(e.contains("no stop found"), "{e}");
 }
 
@@ -210,13 +304,29 @@ fn travel_stops_come_every_so_many_mm() {
     let bag = dir.path().join("bag");
     write_bag(&bag, BagFormat::Mcap, &bag_messages(&log, false)).unwrap();
     let out = dir.path().join("t.jsonl");
-    let (c, _, e) = gridfuse(&["import-bag", bag.to_str().unwrap(), "--stop", "travel", "--every-mm", "30", "--out", out.to_str().unwrap()]);
+    let (c, _, e) = gridfuse(&[
+        "import-bag",
+        bag.to_str().unwrap(),
+        "--stop",
+        "travel",
+        "--every-mm",
+        "30",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(c, 0, "{e}");
     let t = RunLog::load(&out).unwrap();
     assert!(t.stops.len() > 5);
     for w in t.stops.windows(2) {
-        let turn = wrap_angle(w[1].odom_pose.theta - w[0].odom_pose.theta).abs().to_degrees();
+        let turn = wrap_angle(w[1].odom_pose.theta - w[0].odom_pose.theta)
+            .abs()
+            .to_degrees();
         // Each stop follows 30 mm of travel or 15° of turning (a little more within a 10 Hz step).
-        assert!(w[0].odom_pose.distance(w[1].odom_pose) >= 5.0 || turn >= 5.0, "{:?} {:?}", w[0].odom_pose, w[1].odom_pose);
+        assert!(
+            w[0].odom_pose.distance(w[1].odom_pose) >= 5.0 || turn >= 5.0,
+            "{:?} {:?}",
+            w[0].odom_pose,
+            w[1].odom_pose
+        );
     }
 }
