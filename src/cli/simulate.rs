@@ -51,7 +51,7 @@ pub fn summary_line(world: &World, log: &RunLog, s: &SimSummary) -> String {
 }
 
 /// The pose errors of three odometry variants on the run's own true path (its encoder
-/// counts replayed, [`replay_odometry`]): nominal, UMBmark-corrected, and corrected plus
+/// counts replayed, [`crate::robot::simulator::replay_odometry_with`]): nominal, UMBmark-corrected, and corrected plus
 /// periodic correction. The corrected variants use the run's own calibration (from
 /// `--calibration` or UMBmark), or UMBmark when the run is nominal.
 pub fn odometry_comparison(

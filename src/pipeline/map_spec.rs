@@ -1144,6 +1144,56 @@ pub fn check_fusable(log: &RunLog, selected: &SelectedStops, log_path: &Path) ->
     Ok(())
 }
 
+/// The built-in model for a built-in robot: `default` for the Khepera, else the
+/// robot's own name.
+pub fn builtin_model_for(robot: &str) -> Result<&'static str> {
+    if robot == DEFAULT_ROBOT {
+        return Ok(BUILTIN_MODELS[0].0);
+    }
+    BUILTIN_MODELS
+        .iter()
+        .map(|(n, _, _)| *n)
+        .find(|n| *n == robot)
+        .ok_or_else(|| {
+            Error::Usage(format!(
+                "no built-in model for robot {robot:?}: give a model trained for it (`model`; gridfuse train --robot)"
+            ))
+        })
+}
+
+/// A model trained for another robot than the log's is refused.
+pub fn check_model_robot(model: &SensorModel, robot: &str, source: &str) -> Result<()> {
+    let trained_for = &model.robot().name;
+    if trained_for != robot {
+        let hint = match builtin_model_for(robot) {
+            Ok(n) if robot != DEFAULT_ROBOT => format!(" (builtin:{n})"),
+            _ => String::new(),
+        };
+        return Err(Error::Usage(format!(
+            "the log's robot is {robot:?} but the model {source} was trained for {trained_for:?}: map it with a model for {robot:?}{hint}"
+        )));
+    }
+    Ok(())
+}
+
+/// Every reading within the robot's range (a log of a robot that is not built in is
+/// checked here, once its description is known).
+fn check_readings(log: &RunLog, log_path: &Path, robot: &RobotDescription) -> Result<()> {
+    let max = robot.reading_max();
+    for s in &log.stops {
+        if let Some(v) = s.sensors.iter().find(|&&v| v > max) {
+            return Err(Error::invalid(
+                log_path,
+                format!(
+                    "stop {}: reading {v} is beyond robot {:?}'s largest reading {max}",
+                    s.stop, robot.name
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -1234,54 +1284,4 @@ mod tests {
         };
         assert_eq!(k.spec().unwrap().sensor, SensorSpec::Analytic);
     }
-}
-
-/// The built-in model for a built-in robot: `default` for the Khepera, else the
-/// robot's own name.
-pub fn builtin_model_for(robot: &str) -> Result<&'static str> {
-    if robot == DEFAULT_ROBOT {
-        return Ok(BUILTIN_MODELS[0].0);
-    }
-    BUILTIN_MODELS
-        .iter()
-        .map(|(n, _, _)| *n)
-        .find(|n| *n == robot)
-        .ok_or_else(|| {
-            Error::Usage(format!(
-                "no built-in model for robot {robot:?}: give a model trained for it (`model`; gridfuse train --robot)"
-            ))
-        })
-}
-
-/// A model trained for another robot than the log's is refused.
-pub fn check_model_robot(model: &SensorModel, robot: &str, source: &str) -> Result<()> {
-    let trained_for = &model.robot().name;
-    if trained_for != robot {
-        let hint = match builtin_model_for(robot) {
-            Ok(n) if robot != DEFAULT_ROBOT => format!(" (builtin:{n})"),
-            _ => String::new(),
-        };
-        return Err(Error::Usage(format!(
-            "the log's robot is {robot:?} but the model {source} was trained for {trained_for:?}: map it with a model for {robot:?}{hint}"
-        )));
-    }
-    Ok(())
-}
-
-/// Every reading within the robot's range (a log of a robot that is not built in is
-/// checked here, once its description is known).
-fn check_readings(log: &RunLog, log_path: &Path, robot: &RobotDescription) -> Result<()> {
-    let max = robot.reading_max();
-    for s in &log.stops {
-        if let Some(v) = s.sensors.iter().find(|&&v| v > max) {
-            return Err(Error::invalid(
-                log_path,
-                format!(
-                    "stop {}: reading {v} is beyond robot {:?}'s largest reading {max}",
-                    s.stop, robot.name
-                ),
-            ));
-        }
-    }
-    Ok(())
 }

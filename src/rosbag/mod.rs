@@ -1,6 +1,6 @@
 //! rosbag2 import (`gridfuse import-bag`, docs/ros.md): MCAP and SQLite bags
 //! ([`bag`]), CDR ([`cdr`]) of the messages gridfuse reads ([`messages`]), and the
-//! continuous recording turned into a stop-and-sense run log ([`import`]).
+//! continuous recording turned into a stop-and-sense run log ([`mod@import`]).
 
 pub mod bag;
 pub mod cdr;

@@ -80,7 +80,8 @@ fn bag_messages(log: &RunLog, tf: bool) -> Vec<BagMessage> {
         }
     };
     let push_ranges = |out: &mut Vec<BagMessage>, t: i64, reading: &[u16; 8]| {
-        for i in 0..8 {
+        for (i, &value) in reading.iter().enumerate() {
+            let value = f64::from(value);
             let r = Range {
                 header: Header {
                     stamp_ns: t,
@@ -92,10 +93,10 @@ fn bag_messages(log: &RunLog, tf: bool) -> Vec<BagMessage> {
                 max_range: 0.07,
                 // As a driver does, nothing detected (+∞) below its detection threshold:
                 // here 2σ of the noise above the baseline.
-                range: if f64::from(reading[i]) <= robot.readings.baseline + 7.0 {
+                range: if value <= robot.readings.baseline + 7.0 {
                     f32::INFINITY
                 } else {
-                    reading_to_range(&robot, i, f64::from(reading[i]))
+                    reading_to_range(&robot, i, value)
                 },
             };
             out.push(BagMessage {
@@ -189,7 +190,7 @@ fn epuck_bags_import_to_logs_that_map_like_the_run() {
         assert_eq!(imported.header.robot_name().unwrap(), "epuck");
         // Stops that barely moved merge with their neighbour; nearly all are found.
         let n = imported.stops.len();
-        assert!(n >= 950 && n <= 1000, "{name}: {n} stops");
+        assert!((950..=1000).contains(&n), "{name}: {n} stops");
         let iou_bag = fuse(&out, &d.join(format!("map_{name}")));
         eprintln!("{name}: {n} stops, IoU {iou_bag:.4} against the run's {iou_run:.4}");
         assert!(
