@@ -322,6 +322,9 @@ pub fn simulate_with_progress(
     // A Khepera log stays as it always was; any other robot is named.
     if robot.name != DEFAULT_ROBOT {
         header.robot["name"] = robot.name.clone().into();
+        if !RobotDescription::is_builtin(&robot.name) {
+            header.robot["description"] = robot.name.clone().into();
+        }
     }
     header.extra.insert("stops".into(), cfg.stops.into());
     header.extra.insert(

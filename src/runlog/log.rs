@@ -197,16 +197,25 @@ impl PoseUnits {
 }
 
 impl LogHeader {
-    /// The robot the log was recorded with: the header's `robot` as a string, or its
-    /// `name` when it is an object; absent (or an object without `name`): the Khepera.
+    /// The robot the log was recorded with: the header's `robot` when it is a string;
+    /// when it is an object (free-form, as it always was), its `name` if that is a
+    /// built-in robot's (`khepera`, `epuck`), else its `description` (the name of a
+    /// described robot), else the Khepera; absent: the Khepera.
     pub fn robot_name(&self) -> std::result::Result<String, String> {
+        let builtin =
+            |s: &str| RobotDescription::is_builtin(s.strip_prefix("builtin:").unwrap_or(s));
         let name = match &self.robot {
             Value::Null => return Ok(DEFAULT_ROBOT.into()),
             Value::String(s) => s.as_str(),
-            Value::Object(o) => match o.get("name") {
-                None => return Ok(DEFAULT_ROBOT.into()),
-                Some(Value::String(s)) => s.as_str(),
-                Some(v) => return Err(format!("the robot's name must be a string, got {v}")),
+            Value::Object(o) => match (o.get("name"), o.get("description")) {
+                (Some(Value::String(s)), _) if builtin(s) => s.as_str(),
+                (_, Some(Value::String(s))) => s.as_str(),
+                (_, Some(v)) => {
+                    return Err(format!(
+                        "the robot's description must be a robot's name, got {v}"
+                    ))
+                }
+                _ => return Ok(DEFAULT_ROBOT.into()),
             },
             v => {
                 return Err(format!(

@@ -199,6 +199,25 @@ fn readings_beyond_the_robots_range_are_refused_with_line_and_field() {
     .unwrap();
     let e = RunLog::load(&p).unwrap_err().to_string();
     assert!(e.contains("robot"), "{e}");
+    // A free-form robot object (as logs always had) stays the Khepera's unless its name
+    // is a built-in robot's or it names a described robot.
+    for (robot, want) in [
+        (r#"{"name":"my-khepera","wheelbase_mm":53}"#, "khepera"),
+        (r#"{"name":"epuck"}"#, "epuck"),
+        (r#"{"name":"lab bot 3","description":"my_bot"}"#, "my_bot"),
+        (r#""builtin:epuck""#, "epuck"),
+    ] {
+        std::fs::write(
+            &p,
+            format!("{{\"format\":\"gridfuse-log/1\",\"robot\":{robot}}}\n"),
+        )
+        .unwrap();
+        assert_eq!(
+            RunLog::load(&p).unwrap().header.robot_name().unwrap(),
+            want,
+            "{robot}"
+        );
+    }
 }
 
 #[test]
