@@ -38,6 +38,7 @@ use crate::pipeline::refinement::{needs_refinement, refine_log, Refinement};
 use crate::pipeline::{Backend, MapPlan, PoseSource};
 use crate::refine::{CpuScorer, RefineParams};
 use crate::robot::simulator::simulate;
+use crate::robot_description::DEFAULT_ROBOT;
 use crate::runlog::RunLog;
 use crate::world::World;
 use crate::{Error, Result};
@@ -107,8 +108,10 @@ pub struct BatchReport {
 struct ModelKey(String);
 
 impl ModelKey {
-    fn of(v: &VariantSpec) -> ModelKey {
-        ModelKey(v.spec.model_key())
+    /// The variant's model for a run of `robot` (a missing `model` is that robot's
+    /// built-in one).
+    fn of(v: &VariantSpec, robot: &str) -> ModelKey {
+        ModelKey(v.spec.model_source_for(robot))
     }
 }
 
@@ -129,6 +132,8 @@ struct ReadyJob<'a> {
     /// mapped, even if the file changes during the batch).
     log_bytes: Option<Vec<u8>>,
     world: Option<World>,
+    /// The run's robot (its name).
+    robot: String,
     variants: Vec<std::result::Result<ReadyVariant, String>>,
     /// What refining the log's poses did, when a variant asked for refined poses.
     refinement: Option<Refinement>,
@@ -140,7 +145,9 @@ struct ReadyJob<'a> {
 pub struct BatchRunner {
     backend: Backend,
     config: BatchConfig,
-    models: HashMap<ModelKey, std::result::Result<Arc<SensorModel>, String>>,
+    /// Models loaded so far, by [`ModelKey`]: most are loaded before a chunk, the
+    /// built-in models of other robots when a run names one.
+    models: std::sync::Mutex<HashMap<ModelKey, std::result::Result<Arc<SensorModel>, String>>>,
 }
 
 /// Removes what a killed run may leave in a job folder: the hidden temporaries of
@@ -186,7 +193,7 @@ impl BatchRunner {
         BatchRunner {
             backend,
             config,
-            models: HashMap::new(),
+            models: Default::default(),
         }
     }
 
@@ -301,12 +308,25 @@ impl BatchRunner {
     fn load_models(&mut self, chunk: &[&JobSpec]) {
         for j in chunk {
             for v in &j.variants {
-                let key = ModelKey::of(v);
-                self.models.entry(key).or_insert_with(|| {
-                    v.spec.load_model().map(Arc::new).map_err(|e| e.to_string())
-                });
+                // A failure is remembered and fails the variants that use it.
+                let _ = self.model(v, DEFAULT_ROBOT);
             }
         }
+    }
+
+    /// The model a variant maps a run of `robot` with (loaded once).
+    fn model(&self, v: &VariantSpec, robot: &str) -> std::result::Result<Arc<SensorModel>, String> {
+        let key = ModelKey::of(v, robot);
+        let mut models = self.models.lock().unwrap_or_else(|e| e.into_inner());
+        models
+            .entry(key)
+            .or_insert_with(|| {
+                v.spec
+                    .load_model_for(robot)
+                    .map(Arc::new)
+                    .map_err(|e| e.to_string())
+            })
+            .clone()
     }
 
     /// Loads or simulates one job and selects each variant's stops.
@@ -355,16 +375,16 @@ impl BatchRunner {
             log = l;
             refinement = Some(r);
         }
+        let robot = log
+            .header
+            .robot_name()
+            .map_err(|m| format!("{}:1: robot: {m}", log_path.display()))?;
         let variants = spec
             .variants
             .iter()
             .map(|v| {
-                let key = ModelKey::of(v);
-                let model = match self.models.get(&key) {
-                    Some(Ok(m)) => m.clone(),
-                    Some(Err(e)) => return Err(e.clone()),
-                    None => return Err("model not loaded (a bug)".into()),
-                };
+                let key = ModelKey::of(v, &robot);
+                let model = self.model(v, &robot)?;
                 // What `map` and `fuse` do: the map follows the run when no world,
                 // size or extent is given; a run with nothing to fuse, or none of
                 // whose stops lies on the map, is refused.
@@ -391,6 +411,7 @@ impl BatchRunner {
             log_file,
             log_bytes,
             world,
+            robot,
             variants,
             refinement,
             prepare_s: t0.elapsed().as_secs_f64(),
@@ -485,7 +506,10 @@ impl BatchRunner {
                     let r = match f.maps {
                         Err(e) => Err(Error::Usage(e)),
                         Ok(maps) => {
-                            let key = (ModelKey::of(&ready[ji].spec.variants[vi]), f.on_cpu);
+                            let key = (
+                                ModelKey::of(&ready[ji].spec.variants[vi], &ready[ji].robot),
+                                f.on_cpu,
+                            );
                             let name = described.get(&key).cloned().unwrap_or_default();
                             write_variant(&out, &ready[ji], vi, maps, f.fuse_s_per_map, &name)
                         }
@@ -590,7 +614,7 @@ fn write_variant(
         selected: &v.selected,
         backend: backend.to_string(),
         options: &v.options,
-        model_source: spec.spec.model_source(),
+        model_source: spec.spec.model_source_for(&job.robot),
         log_file: job.log_file.as_deref(),
         log_bytes: job.log_bytes.as_deref(),
         refinement: job
@@ -619,7 +643,7 @@ fn write_variant(
                 status: Status::Ok,
                 error: None,
                 out: Some(rel),
-                facts: facts(job, v, r, &spec.spec.model_source(), backend),
+                facts: facts(job, v, r, &spec.spec.model_source_for(&job.robot), backend),
                 metrics: metrics(r),
                 seconds: fuse_s_per_map + write_s / n,
                 prepare_s: None,

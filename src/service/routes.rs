@@ -596,8 +596,13 @@ async fn request_map(
     let spec = req.spec.clone();
     blocking(move || {
         let run = s2.run(&run2).map_err(internal)?;
+        let robot = run
+            .log
+            .header
+            .robot_name()
+            .map_err(|e| bad(format!("the run's robot: {e}")))?;
         let model = spec
-            .load_model()
+            .load_model_for(&robot)
             .map_err(|e| bad(format!("options: {e}")))?;
         plan(&run.log, &spec, &model, &s2.config, false)
             .map(|_| ())

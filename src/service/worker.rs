@@ -117,7 +117,6 @@ pub struct JobOutcome {
 struct Ready {
     /// Index in the batch.
     index: usize,
-    spec: MapSpec,
     model: Arc<SensorModel>,
     model_key: String,
     run: Arc<CachedRun>,
@@ -146,24 +145,30 @@ impl Worker {
     }
 
     /// The model `spec` names, loaded once.
-    fn model(&mut self, spec: &MapSpec) -> Result<(Arc<SensorModel>, String)> {
-        let key = spec.model_key();
+    /// The model `spec` names for a run of `robot` (a missing `model` is that robot's
+    /// built-in one), loaded once.
+    fn model(&mut self, spec: &MapSpec, robot: &str) -> Result<(Arc<SensorModel>, String)> {
+        let key = spec.model_source_for(robot);
         if let Some(m) = self.models.get(&key) {
             return Ok((m.clone(), key));
         }
-        let m = Arc::new(spec.load_model()?);
+        let m = Arc::new(spec.load_model_for(robot)?);
         self.models.insert(key.clone(), m.clone());
         Ok((m, key))
     }
 
     fn prepare(&mut self, service: &Service, index: usize, job: &MapRecord) -> Result<Ready> {
         let spec = crate::service::options::MapRequest::from_normalised(&job.options)?;
-        let (model, model_key) = self.model(&spec)?;
         let run = service.run(&job.run)?;
+        let robot = run
+            .log
+            .header
+            .robot_name()
+            .map_err(|m| Error::parse(RUN_NAME, 1, "robot", m))?;
+        let (model, model_key) = self.model(&spec, &robot)?;
         let plan = plan(&run.log, &spec, &model, &service.config, true)?;
         Ok(Ready {
             index,
-            spec,
             model,
             model_key,
             run,
@@ -277,7 +282,7 @@ fn finish_job(
         selected: &p.selected,
         backend: backend.to_string(),
         options: o,
-        model_source: r.spec.model_source(),
+        model_source: r.model_key.clone(),
         log_file: None,
         log_bytes: Some(&r.run.bytes),
     };

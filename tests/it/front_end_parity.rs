@@ -297,3 +297,77 @@ fn the_analytic_model_on_the_gpu_is_refused() {
     );
     assert!(!out.exists());
 }
+
+/// An e-puck run without a `model`: `fuse`, a batch log job and the service all map it
+/// with the e-puck's built-in model and write the same files.
+#[test]
+fn an_epuck_run_maps_alike_in_fuse_batch_and_serve() {
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    run_in(
+        d,
+        &[
+            "simulate",
+            "--robot",
+            "builtin:epuck",
+            "--stops",
+            "120",
+            "--seed",
+            "6",
+            "--out",
+            "run.jsonl",
+        ],
+    );
+    let log = std::fs::read(d.join("run.jsonl")).unwrap();
+    run_in(
+        d,
+        &[
+            "fuse",
+            "--log",
+            "run.jsonl",
+            "--backend",
+            "cpu",
+            "--quiet",
+            "--cell-mm",
+            "2",
+            "--out",
+            "fuse",
+        ],
+    );
+    std::fs::write(
+        d.join("m.jsonl"),
+        "{\"id\": \"job\", \"log\": \"run.jsonl\", \"variants\": [{\"label\": \"v\", \"cell_mm\": 2}]}\n",
+    )
+    .unwrap();
+    run_in(
+        d,
+        &[
+            "batch",
+            "--manifest",
+            "m.jsonl",
+            "--out",
+            "batch",
+            "--backend",
+            "cpu",
+            "--quiet",
+        ],
+    );
+    let s = Server::start_on(&d.join("data"), "cpu", &[]);
+    let a = service_support::agent();
+    let run = service_support::upload(&a, &s, &log);
+    let (st, v) = service_support::request_map(&a, &s, &run, r#"{"cell_mm": 2}"#);
+    assert_eq!(st, 202, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let done = service_support::wait_map(&a, &s, &id, Duration::from_secs(120));
+    assert_eq!(done["state"], "done", "{done}");
+    for f in ONE {
+        let fused = std::fs::read(d.join("fuse").join(f)).unwrap();
+        let batch = std::fs::read(d.join("batch/job/v").join(f)).unwrap();
+        let (st, served) = service_support::get(&a, &s.at(&format!("/v1/maps/{id}/{f}")));
+        assert_eq!(st, 200, "{f}");
+        assert!(fused == batch, "{f}: batch differs from fuse");
+        assert!(fused == served, "{f}: serve differs from fuse");
+    }
+    let m = std::fs::read_to_string(d.join("fuse/metrics.json")).unwrap();
+    assert!(m.contains("builtin:epuck"), "{m}");
+}
