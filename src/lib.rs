@@ -8,7 +8,7 @@
 //! command line come with it.
 //!
 //! The pipeline, one module per stage, each importing only those before it:
-//! [`geometry`] (poses) → [`world`] → [`odometry`] → [`runlog`] → [`robot`] (sensors,
+//! [`geometry`] (poses) → [`world`] → [`odometry`] → [`robot_description`] → [`runlog`] → [`robot`] (sensors,
 //! simulator) → [`ism`] (the network)
 //! → [`fusion`] (CPU reference) / `gpu` (kernels) → [`output`], tied together by
 //! [`pipeline`]; `batch` (with the `world-files` feature) runs many of them on one backend.
