@@ -375,10 +375,7 @@ impl BatchRunner {
             log = l;
             refinement = Some(r);
         }
-        let robot = log
-            .header
-            .robot_name()
-            .map_err(|m| format!("{}:1: robot: {m}", log_path.display()))?;
+        let robot = log.robot_name(&log_path).map_err(|e| e.to_string())?;
         let variants = spec
             .variants
             .iter()

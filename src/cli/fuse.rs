@@ -89,10 +89,7 @@ pub fn run(a: Args) -> Result<()> {
         }
     }
     // The model for the log's robot (the early load checked the file).
-    let robot = log
-        .header
-        .robot_name()
-        .map_err(|m| crate::Error::parse(&a.log, 1, "robot", m))?;
+    let robot = log.robot_name(&a.log)?;
     let model = if robot == crate::robot_description::DEFAULT_ROBOT {
         model
     } else {

@@ -64,10 +64,7 @@ pub fn map_log_bytes(
 ) -> Result<()> {
     let spec = m.spec()?;
     let log_path = log_file.unwrap_or(Path::new("(simulated run)"));
-    let robot = log
-        .header
-        .robot_name()
-        .map_err(|msg| crate::Error::parse(log_path, 1, "robot", msg))?;
+    let robot = log.robot_name(log_path)?;
     let model = spec.load_model_for(&robot)?;
     // The refiner's scorer only when refined poses are to be computed (on the GPU it
     // compiles a kernel).

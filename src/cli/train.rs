@@ -273,10 +273,7 @@ fn train_recorded(
     let mut without_truth = 0usize;
     for p in &a.logs {
         let log = crate::runlog::RunLog::load(p)?;
-        let name = log
-            .header
-            .robot_name()
-            .map_err(|m| Error::parse(p, 1, "robot", m))?;
+        let name = log.robot_name(p)?;
         if name != robot.name {
             return Err(Error::invalid(
                 p,
@@ -286,20 +283,7 @@ fn train_recorded(
                 ),
             ));
         }
-        let max = robot.reading_max();
-        if let Some(s) = log
-            .stops
-            .iter()
-            .find(|s| s.sensors.iter().any(|&v| v > max))
-        {
-            return Err(Error::invalid(
-                p,
-                format!(
-                    "stop {}: a reading is beyond the robot's largest reading {max}",
-                    s.stop
-                ),
-            ));
-        }
+        crate::pipeline::map_spec::check_readings(&log, p, robot)?;
         for s in &log.stops {
             match s.true_pose {
                 Some(pose) => stops.push((pose, s.sensors)),

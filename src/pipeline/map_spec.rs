@@ -971,10 +971,7 @@ impl MapSpec {
         let radius_mm = model.radius_mm();
         // The options first: a bad one is refused before the refinement's seconds.
         self.options(world)?;
-        let robot = log
-            .header
-            .robot_name()
-            .map_err(|m| Error::parse(log_path, 1, "robot", m))?;
+        let robot = log.robot_name(log_path)?;
         check_model_robot(model, &robot, &self.model_source_for(&robot))
             .map_err(|e| Error::invalid(log_path, e.to_string()))?;
         check_readings(log, log_path, model.robot())?;
@@ -1178,7 +1175,7 @@ pub fn check_model_robot(model: &SensorModel, robot: &str, source: &str) -> Resu
 
 /// Every reading within the robot's range (a log of a robot that is not built in is
 /// checked here, once its description is known).
-fn check_readings(log: &RunLog, log_path: &Path, robot: &RobotDescription) -> Result<()> {
+pub fn check_readings(log: &RunLog, log_path: &Path, robot: &RobotDescription) -> Result<()> {
     let max = robot.reading_max();
     for s in &log.stops {
         if let Some(v) = s.sensors.iter().find(|&&v| v > max) {

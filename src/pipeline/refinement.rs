@@ -112,10 +112,7 @@ pub fn refine_log(
     params: RefineParams,
     scorer: &mut dyn Scorer,
 ) -> Result<(RunLog, Refinement)> {
-    let name = log
-        .header
-        .robot_name()
-        .map_err(|m| Error::parse(log_path, 1, "robot", m))?;
+    let name = log.robot_name(log_path)?;
     let robot = RobotDescription::builtin(&name).map_err(|_| {
         Error::invalid(
             log_path,

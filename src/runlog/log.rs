@@ -196,6 +196,15 @@ impl PoseUnits {
     }
 }
 
+impl RunLog {
+    /// [`LogHeader::robot_name`], its error a parse error of `path`'s header line.
+    pub fn robot_name(&self, path: &Path) -> Result<String> {
+        self.header
+            .robot_name()
+            .map_err(|m| Error::parse(path, 1, "robot", m))
+    }
+}
+
 impl LogHeader {
     /// The robot the log was recorded with: the header's `robot` when it is a string;
     /// when it is an object (free-form, as it always was), its `name` if that is a

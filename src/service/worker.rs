@@ -160,11 +160,7 @@ impl Worker {
     fn prepare(&mut self, service: &Service, index: usize, job: &MapRecord) -> Result<Ready> {
         let spec = crate::service::options::MapRequest::from_normalised(&job.options)?;
         let run = service.run(&job.run)?;
-        let robot = run
-            .log
-            .header
-            .robot_name()
-            .map_err(|m| Error::parse(RUN_NAME, 1, "robot", m))?;
+        let robot = run.log.robot_name(Path::new(RUN_NAME))?;
         let (model, model_key) = self.model(&spec, &robot)?;
         let plan = plan(&run.log, &spec, &model, &service.config, true)?;
         Ok(Ready {
